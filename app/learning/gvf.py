@@ -22,24 +22,32 @@ Implementation notes (numpy only, no I/O):
 * ``phi`` is binary and given by its active indices, so ``w^T phi`` is a sum of
   rows and the ``phi`` terms of (3)-(4) touch only active rows.
 * The decay ``gamma lambda e`` of (3) would be a dense pass over the whole trace
-  every step. The trace is kept as ``e = e_scaled * scale`` with a per-GVF scale,
-  so decaying is ``scale *= gamma lambda`` (O(n_gvfs)). When a scale falls below
-  ``1e-30`` it is folded back into ``e_scaled`` and entries below ``1e-30`` are
-  zeroed: traces never decay into subnormal floats (which made a 32-GVF decay
-  17x slower in ``shared/notes/measured.md``).
-* The only dense pass left is ``w += delta e`` of (4).
+  every step. The trace is kept as ``e = scale E`` with a per-GVF scale, so
+  decaying is ``scale *= gamma lambda`` (O(n_gvfs)).
+* The ``delta_t e_t`` term of (4) would be the other dense pass. The weights
+  are kept as ``w = W + acc E`` with a per-GVF accumulator: adding
+  ``delta_t e_t = (delta_t scale) E`` is ``acc += delta_t scale``, and a trace
+  increment ``E[phi_t] += inc`` is matched by ``W[phi_t] -= acc inc`` so that
+  ``w`` does not move. A step then touches only the active columns: two gathers
+  and one scatter of ``(2 n_gvfs, n_active)``, whatever ``n_features``.
+* Before the scale falls below ``1e-3`` (every ~67 steps at the paper's
+  gamma lambda = 0.9025) it is *folded*: ``W += acc E``, ``E *= scale``,
+  ``acc = 0``, ``scale = 1`` (a few dense passes, amortised) and trace entries
+  below ``1e-30`` are zeroed, so traces never decay into subnormal floats
+  (which made a 32-GVF decay 17x slower in ``shared/notes/measured.md``).
+  Bounding the scale keeps ``W`` and ``E`` within ~1e3 of ``w`` and ``e``:
+  rounding stays near 1e-13 of the weights.
 """
 
 from __future__ import annotations
-
-from functools import partial
 
 import numpy as np
 
 __all__ = ["TrueOnlineTD", "ideal_outcome", "nrmse", "gamma_for_horizon"]
 
-_sum = partial(np.add.reduce, axis=1)  # row sums without ndarray.sum's Python wrappers
-_RESCALE_BELOW = 1e-30
+_FOLD_BELOW = 1e-3
+"""Fold the trace scale into the stored trace before it falls below this: keeps
+``W`` and ``E`` within ~1e3 of ``w`` and ``e``, so rounding stays ~1e-13."""
 _ZERO_BELOW = 1e-30
 
 
@@ -78,25 +86,30 @@ class TrueOnlineTD:
         self.lam = float(lam)
         self.gamma = np.broadcast_to(np.asarray(gamma, dtype=np.float64), (self.n_gvfs,)).copy()
         self._check()
-        self._schedule()
-        self._since_fold = 0
-        # Stored GVF-major, (n_gvfs, n_features): numpy's inner loops then run along
-        # the long feature axis (a (2049, 2) layout made the dense pass 2x slower).
-        self._w = np.zeros((self.n_gvfs, self.n_features))
+        g = self.n_gvfs
+        # One (2 n_gvfs, n_features) array: rows [0, g) the base weights W, rows
+        # [g, 2g) the scaled trace E, so one gather reads both on the active
+        # features. Stored GVF-major: numpy's loops run along the long feature axis.
+        self._m = np.zeros((2 * g, self.n_features))
+        self._W = self._m[:g]
+        self._E = self._m[g:]
         if w0 is not None:
-            self._w[...] = np.asarray(w0, dtype=np.float64).reshape(self.n_features, self.n_gvfs).T
-        self._e = np.zeros((self.n_gvfs, self.n_features))
-        self._scale = np.ones(self.n_gvfs)
-        self._tmp = np.empty((self.n_gvfs, self.n_features))
+            self._W[...] = np.asarray(w0, dtype=np.float64).reshape(self.n_features, g).T
+        self._acc = np.zeros(g)
+        self._scale = np.ones(g)
+        self._ones = np.ones(self.n_features)
+        self._since_fold = 0
+        self._schedule()
         self.v_old: np.ndarray | None = None
-        self.delta = np.zeros(self.n_gvfs)
+        self.delta = np.zeros(g)
         """TD error of the last update (eq. 2), one per GVF."""
 
     def _schedule(self) -> None:
-        """Precompute gamma*lambda and how many decays the scale survives above 1e-30."""
+        """Precompute gamma*lambda and how many decays the scale may take before a fold."""
         self._gl = self.gamma * self.lam
         g = float(self._gl.min())
-        self._fold_every = 1 if g <= 0.0 else max(1, int(np.log(_RESCALE_BELOW) / np.log(g))) if g < 1.0 else 1 << 62
+        # The largest k with g**k >= _FOLD_BELOW (0 when g == 0: fold every step).
+        self._fold_every = 0 if g <= 0.0 else int(np.log(_FOLD_BELOW) / np.log(g))
 
     def _check(self) -> None:
         if not (self.alpha > 0 and np.isfinite(self.alpha)):
@@ -123,21 +136,26 @@ class TrueOnlineTD:
         except ValueError:
             self.alpha, self.lam, self.gamma = old
             raise
+        self._fold()  # the fold schedule depends on gamma * lambda
         self._schedule()
 
     @property
     def w(self) -> np.ndarray:
-        """The weights, shape ``(n_features, n_gvfs)`` (a writable view)."""
-        return self._w.T
+        """The weights ``w_t``, shape ``(n_features, n_gvfs)``: a writable view, valid
+        until the next :meth:`update` (reading it folds the deferred ``delta e`` terms
+        in, a dense pass)."""
+        self._materialize()
+        return self._W.T
 
     @property
     def e(self) -> np.ndarray:
         """The eligibility trace ``e_t`` of eq. 3, shape ``(n_features, n_gvfs)`` (a copy)."""
-        return (self._e * self._scale[:, None]).T
+        return (self._E * self._scale[:, None]).T
 
     def reset_traces(self) -> None:
         """Zero the traces and forget ``w_{t-1}^T phi_t`` (start of a new stream)."""
-        self._e.fill(0.0)
+        self._materialize()
+        self._E.fill(0.0)
         self._scale.fill(1.0)
         self._since_fold = 0
         self.v_old = None
@@ -146,7 +164,9 @@ class TrueOnlineTD:
         """``w^T phi`` for the binary ``phi`` whose ones are at ``active`` (duplicates count once)."""
         if not assume_unique:
             active = np.unique(active)
-        return _sum(self._w.take(active, axis=1))
+        g = self.n_gvfs
+        s = np.dot(self._m.take(active, axis=1), self._ones[: active.size])
+        return s[:g] + self._acc * s[g:]
 
     def update(
         self,
@@ -170,47 +190,68 @@ class TrueOnlineTD:
         if not assume_unique:
             active = np.unique(active)
             active_next = np.unique(active_next)
-        w, e, scale = self._w, self._e, self._scale
-        gamma, alpha = self.gamma, self.alpha
-        gl = self._gl
+        m, g, ones = self._m, self.n_gvfs, self._ones
+        acc = self._acc
 
-        w_a = w.take(active, axis=1)  # (n_gvfs, n_active)
-        v = _sum(w_a)  # w_t^T phi_t
-        v_next = _sum(w.take(active_next, axis=1))  # w_t^T phi_{t+1}
+        m_a = m.take(active, axis=1)  # W and E on phi_t, (2g, n_active)
+        s = np.dot(m_a, ones[: m_a.shape[1]])  # row sums (a dot beats add.reduce here)
+        m_n = m.take(active_next, axis=1)
+        s_next = np.dot(m_n, ones[: m_n.shape[1]])
+        e_phi = s[g:]  # E^T phi_t (times scale: e_{t-1}^T phi_t)
+        v = s[:g] + acc * e_phi  # w_t^T phi_t
+        v_next = s_next[:g] + acc * s_next[g:]  # w_t^T phi_{t+1}
         v_old = v if self.v_old is None else self.v_old  # w_{t-1}^T phi_t
-        delta = cumulant + gamma * v_next - v_old  # (2)
+        delta = cumulant + self.gamma * v_next - v_old  # (2)
 
-        # (3): e_t = gl e_{t-1} + alpha (1 - gl e_{t-1}^T phi_t) phi_t, kept scaled.
-        e_a = e.take(active, axis=1)
-        e_phi = _sum(e_a) * scale
-        scale *= gl
-        self._since_fold += 1
-        if self._since_fold >= self._fold_every:
-            self._fold_scale()
-            e_a = e.take(active, axis=1)
-        e[:, active] = e_a + (alpha * (1.0 - gl * e_phi) / scale)[:, None]
-
-        # (4): w_{t+1} = w_t + delta e_t + alpha (v_old - v) phi_t. The phi term is
-        # applied to the active columns first; both terms are additive to w_t.
-        w[:, active] = w_a + (alpha * (v_old - v))[:, None]
-        np.multiply(e, (delta * scale)[:, None], out=self._tmp)
-        w += self._tmp
+        # (3) e_t = gl e_{t-1} + alpha (1 - gl e_{t-1}^T phi_t) phi_t. The decay goes
+        # into the scale, unless the scale would fall below _FOLD_BELOW: then fold.
+        gl = self._gl
+        e_phi = e_phi * self._scale
+        if self._since_fold < self._fold_every:
+            self._scale *= gl
+            self._since_fold += 1
+        else:
+            self._fold(decay=gl)
+            m_a = m.take(active, axis=1)
+        scale = self._scale
+        inc = self.alpha * (1.0 - gl * e_phi) / scale  # E[phi_t] += inc
+        # (4) w_{t+1} = w_t + delta e_t + alpha (v_old - v) phi_t. The phi term goes
+        # into W; so does -acc * inc, which keeps w = W + acc E unchanged by the trace
+        # increment; delta e_t = (delta scale) E is deferred into acc.
+        col = np.concatenate((self.alpha * (v_old - v) - acc * inc, inc))
+        m[:, active] = m_a + col[:, None]
+        acc += delta * scale
 
         self.v_old = v_next
         self.delta = delta
-        return _sum(w.take(active_next, axis=1))
+        s = np.dot(m.take(active_next, axis=1), ones[: m_n.shape[1]])
+        return s[:g] + acc * s[g:]
 
-    def _fold_scale(self) -> None:
-        """Fold the scale into the stored trace and zero entries too small to matter."""
-        e = self._e
-        e *= self._scale[:, None]
+    def _materialize(self) -> None:
+        """Fold the deferred ``delta e`` terms into the weights: ``W += acc E``, ``acc = 0``."""
+        if self._acc.any():
+            self._W += self._acc[:, None] * self._E
+            self._acc.fill(0.0)
+
+    def _fold(self, decay: np.ndarray | None = None) -> None:
+        """Materialise the weights, fold the scale (times ``decay``) into the stored
+        trace and zero entries too small to matter (never subnormal)."""
+        self._materialize()
+        f = self._scale if decay is None else self._scale * decay
+        e = self._E
+        e *= f[:, None]
         e[np.abs(e) < _ZERO_BELOW] = 0.0
         self._scale.fill(1.0)
         self._since_fold = 0
 
     # -- checkpoint support -------------------------------------------------
     def state_dict(self) -> dict[str, np.ndarray]:
-        """Arrays that fully determine future updates (for checkpoints)."""
+        """Arrays that fully determine future updates (for checkpoints).
+
+        Folds first, so this learner continues from exactly the state a learner
+        loaded from the result starts in (a resumed run repeats it bit for bit).
+        """
+        self._fold()
         return {
             "w": self.w.copy(),  # (n_features, n_gvfs)
             "e": self.e,
@@ -223,11 +264,13 @@ class TrueOnlineTD:
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         """Restore :meth:`state_dict` output; shapes must match."""
         w = np.asarray(state["w"], dtype=np.float64)
-        if w.shape != self.w.shape:
-            raise ValueError(f"weights of shape {w.shape} do not fit a learner of shape {self.w.shape}")
+        if w.shape != (self.n_features, self.n_gvfs):
+            raise ValueError(f"weights of shape {w.shape} do not fit a learner of shape "
+                             f"{(self.n_features, self.n_gvfs)}")
         self.set_params(alpha=float(state["alpha"]), lam=float(state["lam"]), gamma=state["gamma"])
-        self._w[...] = w.T
-        self._e[...] = np.asarray(state["e"], dtype=np.float64).T
+        self._W[...] = w.T
+        self._acc.fill(0.0)
+        self._E[...] = np.asarray(state["e"], dtype=np.float64).T
         self._scale.fill(1.0)
         self._since_fold = 0
         v_old = np.asarray(state["v_old"], dtype=np.float64)
