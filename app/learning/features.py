@@ -78,16 +78,40 @@ class FeatureVector:
         self.bias_index = config.memory_size
         self.n_active_nominal = config.n_tilings + 1
         self._span = self.hi - self.lo
-        self._x = np.empty(2 * self.n_joints)
+        # The per-step arithmetic is on 2 n_joints numbers: plain floats cost far
+        # less than numpy calls at that size and give the same IEEE results.
+        self._lo_f = self.lo.tolist()
+        self._span_f = self._span.tolist()
+        self._decay = float(config.trace_decay)
+        self._one_minus_decay = 1.0 - self._decay
+        self._qscale = self.coder.n_tilings / self.coder.width
         self._flags = np.zeros(self.n_features, dtype=bool)
-        self._last_key: bytes | None = None
+        self._last_key: tuple[int, ...] | None = None
         self._last_active = np.empty(0, dtype=np.int64)
-        self.traces: np.ndarray | None = None
+        self._tr: list[float] | None = None
+
+    @property
+    def traces(self) -> np.ndarray | None:
+        """The decaying traces of the normalised angles (None before the first call)."""
+        return None if self._tr is None else np.array(self._tr)
+
+    @traces.setter
+    def traces(self, value: np.ndarray | None) -> None:
+        self._tr = None if value is None else np.asarray(value, dtype=np.float64).reshape(self.n_joints).tolist()
+        self._last_key = None
 
     def normalise(self, angles_rad: np.ndarray) -> np.ndarray:
         """Angles mapped to [0, 1] over each joint's effective range (clipped)."""
         u = (np.asarray(angles_rad, dtype=np.float64) - self.lo) / self._span
         return np.fmin(np.fmax(u, 0.0), 1.0)  # NaN -> 0: never index outside memory
+
+    def _normalise_f(self, angles_rad: np.ndarray) -> list[float]:
+        """:meth:`normalise` in plain floats (NaN -> 0, as there)."""
+        out = []
+        for a, lo, span in zip(angles_rad.tolist(), self._lo_f, self._span_f):
+            x = (a - lo) / span
+            out.append(0.0 if not x > 0.0 else (1.0 if x > 1.0 else x))
+        return out
 
     def reset(self, angles_rad: np.ndarray | None = None) -> None:
         """Forget the traces; the next call starts them at the current angles."""
@@ -98,23 +122,23 @@ class FeatureVector:
 
         Returns a sorted array of unique feature indices (bias included).
         """
-        u = self.normalise(angles_rad)
-        if self.traces is None:
-            self.traces = u.copy()
+        u = self._normalise_f(np.asarray(angles_rad, dtype=np.float64).reshape(self.n_joints))
+        if self._tr is None:
+            tr = u
         else:
-            d = self.config.trace_decay
-            self.traces = d * self.traces + (1.0 - d) * u
-        n = self.n_joints
-        self._x[:n] = u
-        self._x[n:] = self.traces
-        q = self.coder.quantize(self._x)
-        key = q.tobytes()
+            d, c = self._decay, self._one_minus_decay
+            tr = [d * t + c * x for t, x in zip(self._tr, u)]
+        self._tr = tr
+        # The tile coder's quantize() on [u, tr] (both already in [0, 1]; x >= 0, so
+        # int() truncation is floor).
+        qs = self._qscale
+        key = tuple([int(x * qs) for x in u] + [int(x * qs) for x in tr])
         if key == self._last_key:
             # Same quanta, same tiles: the arm at rest or moving slowly (common).
             return self._last_active
         flags = self._flags
         flags[:] = False
-        flags[self.coder.indices_of_quanta(q)] = True
+        flags[self.coder.indices_of_quanta(np.array(key, dtype=np.int64))] = True
         flags[self.bias_index] = True
         active = np.flatnonzero(flags)
         active.flags.writeable = False  # shared between calls: nobody may edit it

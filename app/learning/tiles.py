@@ -90,6 +90,19 @@ class TileCoder:
         # key * odd constant) finishes the hash in two operations; otherwise mix and
         # take the remainder.
         self._shift = np.uint64(64 - (self.memory_size.bit_length() - 1)) if pow2 and self.memory_size > 1 else None
+        # A quantum q of dimension i contributes ((q + offset_ti) // n_tilings) * mult_i
+        # to the key of tiling t. q lies in [0, q_max] (quantize clips to [0, 1]), so
+        # the contributions fit a table (n_dims * (q_max + 1), n_tilings): then a key
+        # is one gather and one sum (uint64 wraps the same way as the matmul). The
+        # paper's coder: 4 * 101 * 100 entries, 323 KB.
+        q_max = int(1.0 * self._scale)
+        self._q_rows = (np.arange(self.n_dims, dtype=np.int64) * (q_max + 1))
+        self._table: np.ndarray | None = None
+        if self.n_dims * (q_max + 1) * self.n_tilings <= 1 << 22:
+            q = np.arange(q_max + 1, dtype=np.int64)[None, :, None]  # (1, Q, 1)
+            coords = (q + self._offsets.T[:, None, :]) // self.n_tilings  # (D, Q, T)
+            table = coords.astype(np.uint64) * self._mult[:, None, None]
+            self._table = np.ascontiguousarray(table.reshape(self.n_dims * (q_max + 1), self.n_tilings))
 
     def quantize(self, x: np.ndarray) -> np.ndarray:
         """The input in quanta of ``width / n_tilings``: the indices depend on ``x`` only
@@ -110,10 +123,13 @@ class TileCoder:
         return self.indices_of_quanta(self.quantize(x))
 
     def indices_of_quanta(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`indices` from :meth:`quantize`'s output."""
-        coords = q + self._offsets
-        coords //= self.n_tilings  # (n_tilings, n_dims) tile coordinates
-        key = coords.view(np.uint64) @ self._mult  # wraps modulo 2**64
+        """:meth:`indices` from :meth:`quantize`'s output (quanta in ``[0, q_max]``)."""
+        if self._table is not None:
+            key = np.add.reduce(self._table.take(q + self._q_rows, axis=0), axis=0)
+        else:
+            coords = q + self._offsets
+            coords //= self.n_tilings  # (n_tilings, n_dims) tile coordinates
+            key = coords.view(np.uint64) @ self._mult  # wraps modulo 2**64
         key ^= self._salt
         if self._shift is not None:
             key *= _GOLDEN

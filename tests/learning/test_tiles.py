@@ -149,3 +149,18 @@ def test_width_scales_the_tiles() -> None:
     sf = np.mean([_shared(fine, x, x + d) for x in xs])
     assert sc == pytest.approx(90, abs=4)  # 1 - d / width of the tilings
     assert sf == pytest.approx(80, abs=4)
+
+
+@pytest.mark.parametrize("width", [1.0, 0.3, 2.0])
+@pytest.mark.parametrize("memory", [2048, 1000])
+def test_lookup_table_equals_direct_hash(width: float, memory: int) -> None:
+    # The coder reads each dimension's key contribution from a precomputed table;
+    # it must give exactly what computing the coordinates and the hash gives.
+    tc = TileCoder(N_DIMS, N_TILINGS, memory, width=width, seed=3)
+    direct = TileCoder(N_DIMS, N_TILINGS, memory, width=width, seed=3)
+    assert tc._table is not None
+    direct._table = None
+    rng = np.random.default_rng(4)
+    for x in np.vstack([rng.random((300, N_DIMS)), np.eye(N_DIMS), np.zeros((1, N_DIMS)), np.ones((1, N_DIMS))]):
+        q = tc.quantize(x)
+        assert_array_equal(tc.indices_of_quanta(q), direct.indices_of_quanta(q))
