@@ -26,6 +26,9 @@ __all__ = ["SafetyFilter"]
 
 @dataclass
 class SafetyFilter:
+    """Clamps every command (see the module docstring). The limits and caps are read
+    once, at construction; ``dt_s`` may change between calls."""
+
     lo_rad: np.ndarray
     hi_rad: np.ndarray
     speed_cap_rad_s: np.ndarray
@@ -36,27 +39,39 @@ class SafetyFilter:
     """How many commands were changed by a speed or position clamp."""
 
     def __post_init__(self) -> None:
-        cap = np.asarray(self.speed_cap_rad_s, dtype=np.float64)
-        zero = np.zeros_like(cap)
-        self._hi_lo = np.stack([self.hi_rad, self.lo_rad])
-        self._room_min = np.stack([zero, -cap])
-        self._room_max = np.stack([cap, zero])
+        cap = np.broadcast_to(np.asarray(self.speed_cap_rad_s, dtype=np.float64), np.shape(self.lo_rad))
+        # Per-joint constants as plain floats: with a handful of joints a Python loop
+        # costs a fraction of a dozen numpy calls, and the arithmetic is the same.
+        self._limits = list(zip(np.asarray(self.lo_rad, dtype=np.float64).tolist(),
+                                np.asarray(self.hi_rad, dtype=np.float64).tolist(), cap.tolist()))
+        self._n = len(self._limits)
 
     def apply(self, velocity_rad_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
         """The safe version of ``velocity_rad_s`` at the measured ``angles_rad``."""
         v = np.asarray(velocity_rad_s, dtype=np.float64)
         q = np.asarray(angles_rad, dtype=np.float64)
-        # One reduction checks both: NaN/inf in either makes the sum non-finite.
-        # (Without a trustworthy position no motion is safe either.)
-        if v.shape != self.lo_rad.shape or q.shape != v.shape or not math.isfinite(float(v.sum() + q.sum())):
+        n = self._n
+        if v.shape != (n,) or q.shape != (n,):
             self.rejected_nonfinite += 1
-            return np.zeros_like(self.lo_rad)
-        # Largest speeds that keep q + v dt within [lo, hi] (never pushing further
-        # out of them), within the speed cap: row 0 the way up, row 1 the way down.
-        room = (self._hi_lo - q) * (1.0 / self.dt_s)
-        np.maximum(room, self._room_min, out=room)  # up >= 0, down >= -cap
-        np.minimum(room, self._room_max, out=room)  # up <= cap, down <= 0
-        out = np.minimum(np.maximum(v, room[1]), room[0])
-        if (out != v).any():
+            return np.zeros(n)
+        inv_dt = 1.0 / self.dt_s
+        out = []
+        changed = False
+        for vi, qi, (lo, hi, cap) in zip(v.tolist(), q.tolist(), self._limits):
+            # NaN/inf in a command or in a position (without a trustworthy position no
+            # motion is safe either): hold everything.
+            if not (math.isfinite(vi) and math.isfinite(qi)):
+                self.rejected_nonfinite += 1
+                return np.zeros(n)
+            # Largest speeds that keep q + v dt within [lo, hi] (never pushing further
+            # out of them), within the speed cap: up in [0, cap], down in [-cap, 0].
+            up = (hi - qi) * inv_dt
+            up = 0.0 if up < 0.0 else (cap if up > cap else up)
+            down = (lo - qi) * inv_dt
+            down = -cap if down < -cap else (0.0 if down > 0.0 else down)
+            o = up if vi > up else (down if vi < down else vi)
+            changed = changed or o != vi
+            out.append(o)
+        if changed:
             self.clamped += 1
-        return out
+        return np.array(out)
