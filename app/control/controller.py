@@ -20,6 +20,7 @@ held still.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -91,7 +92,7 @@ def control_step(
         return v, new, StepInfo(True, False, False, 0.0)
 
     u = float(user.signal)
-    if not np.isfinite(u):
+    if not math.isfinite(u):
         u = 0.0
     u = min(1.0, max(-1.0, u))
     if abs(u) <= settings.deadband:

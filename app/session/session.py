@@ -138,8 +138,8 @@ class Session:
         self._zeros.flags.writeable = False
         self._zeros_all = np.zeros(n_all)
         # Readings this far outside the limits mean a sensor fault, not motion.
-        self._lo_sane = arm_lo - 0.05
-        self._hi_sane = arm_hi + 0.05
+        self._lo_sane = (arm_lo - 0.05).tolist()
+        self._hi_sane = (arm_hi + 0.05).tolist()
 
     # -- settings ----------------------------------------------------------------
     def set_control(self, settings: ControlSettings) -> None:
@@ -203,8 +203,9 @@ class Session:
             self._stale_count = 0
             self._last_read_t = reading.time_s
         q_all = reading.angles_rad
-        # One test for NaN/inf and for readings well outside the limits (NaN fails both sides).
-        if not ((q_all >= self._lo_sane) & (q_all <= self._hi_sane)).all():
+        # One test for NaN/inf and for readings well outside the limits (NaN fails
+        # both sides); on plain floats, as there are only a handful of joints.
+        if not all(lo <= x <= hi for x, lo, hi in zip(q_all.tolist(), self._lo_sane, self._hi_sane)):
             reason = "non-finite joint reading" if not np.isfinite(q_all).all() else "joint reading outside limits"
             self._latch(t, reason, i)
             return self._record(i, t, user, self.angles, zeros, zeros, False)

@@ -21,6 +21,7 @@ penalise them either).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,6 +50,10 @@ class MazeTask(Task):
 
     kind = "maze"
 
+    def __post_init__(self) -> None:
+        p = self.centerline.points
+        self._barrier_xy = {"start": (float(p[0, 0]), float(p[0, 1])), "turn": (float(p[-1, 0]), float(p[-1, 1]))}
+
     def _reset_progress(self) -> None:
         self.target = "start"
         self.outbound = False
@@ -70,7 +75,8 @@ class MazeTask(Task):
 
     def _update(self, t_s: float, angles_rad: np.ndarray) -> list[TaskEvent]:
         events: list[TaskEvent] = []
-        dist = self.wall_distance(angles_rad)
+        x, y = angles_rad.tolist()[:2]
+        dist = self.centerline.project_point(x, y)[0]
         if not self.touching and dist > self.half_width_rad:
             self.touching = True
             self.total_contacts += 1
@@ -80,8 +86,8 @@ class MazeTask(Task):
         elif self.touching and dist < self.half_width_rad - _HYSTERESIS_RAD:
             self.touching = False
 
-        tgt = self.target_rad
-        in_zone = float(np.hypot(angles_rad[0] - tgt[0], angles_rad[1] - tgt[1])) <= self.barrier_tolerance_rad
+        tx, ty = self._barrier_xy[self.target]
+        in_zone = math.hypot(x - tx, y - ty) <= self.barrier_tolerance_rad
         if in_zone:
             if self.zone_since_s is None:
                 self.zone_since_s = t_s
