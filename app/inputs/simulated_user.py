@@ -41,6 +41,12 @@ from app.tasks.geometry import DistanceField, Polyline
 
 __all__ = ["UserModelConfig", "SimulatedUser"]
 
+# The planner's four look-ahead rays (DistanceField.axis_rays order): the joint
+# each moves and its direction.
+_RAYS = np.arange(4)
+_RAY_JOINT = np.array([0, 0, 1, 1])
+_RAY_SIGN = np.array([1.0, -1.0, 1.0, -1.0])
+
 
 @dataclass(frozen=True)
 class UserModelConfig:
@@ -97,6 +103,7 @@ class SimulatedUser:
         self._leg_key: object = None
         self._last_wall_d: float | None = None
         self._ray_n = 201  # maze look-ahead along an axis: 0.4 rad in 2 mrad cells
+        self._ray_cols = np.arange(self._ray_n)
         if isinstance(task, MazeTask):
             self._plan = self._plan_maze
             # What the person sees of the maze, precomputed: distance to the
@@ -190,13 +197,13 @@ class SimulatedUser:
         self._leg_key = key
         band = task.half_width_rad - c.wall_margin_rad
         forward = 1.0 if task.target == "turn" else -1.0
-        # The line to the goal, and a ray along each joint axis in each direction
-        # (the grid's own rows and columns: 2 mrad apart, up to 0.4 rad).
+        # A ray along each joint axis in each direction (the grid's own rows and
+        # columns: 2 mrad apart, up to 0.4 rad).
         field = self._field
         res = field.res
-        d_line, _ = field.lookup(seen + self._seg_t * (goal - seen))
-        rays = [field.axis_ray(seen, j, sign, self._ray_n) for j, sign in ((0, 1), (0, -1), (1, 1), (1, -1))]
-        d0, s0 = float(rays[0][0][0]), float(rays[0][1][0])
+        n = self._ray_n
+        D, S, L = field.axis_rays(seen, n)  # (4, n): +shoulder, -shoulder, +elbow, -elbow
+        d0, s0 = float(D[0, 0]), float(S[0, 0])
         if d0 <= band + 0.5 * c.wall_margin_rad:
             self._last_wall_d = None
         else:
@@ -204,13 +211,9 @@ class SimulatedUser:
             # joint that brings the rod furthest back towards the middle (keeping the
             # attended one if it does nearly as well) and drive it there.
             near = max(2, int(0.12 / res))
-            best = np.zeros(4)
-            where = np.zeros(4)
-            for m, (d, _s) in enumerate(rays):
-                d = d[:near]
-                i = int(np.argmin(d))
-                best[m] = d0 - d[i]
-                where[m] = (1.0 if m % 2 == 0 else -1.0) * i * res
+            i_near = D[:, :near].argmin(axis=1)
+            best = d0 - D[_RAYS, i_near]
+            where = _RAY_SIGN * i_near * res
             m_best = int(np.argmax(best))
             m_att = 2 * attended + int(best[2 * attended + 1] > best[2 * attended])
             # Keep the attended joint only while the rod is not already on the wall
@@ -224,22 +227,21 @@ class SimulatedUser:
                 self._set(j, seen[j] + where[m_best])
                 return
         # Home in on the barrier once the straight line to it is clear of the walls.
-        if np.all(d_line[1:] <= band):
+        d_line, _ = field.lookup(seen + self._seg_t * (goal - seen))
+        if d_line[1:].max() <= band:
             self._home_in(seen, goal, task.barrier_tolerance_rad, [attended, 1 - attended], attended, False)
             return
-        gains = np.zeros((2, 2))
-        ends = np.zeros((2, 2))
-        for m, (d, s) in enumerate(rays):
-            j, k = divmod(m, 2)
-            bad = np.flatnonzero(d > max(band, d0 + 1e-9))
-            last = (bad[0] - 1) if bad.size else d.size - 1
-            if last <= 0:
-                continue
-            # Best advance along the corridor within the allowed stretch.
-            adv = forward * (s[: last + 1] - s0)
-            i = int(np.argmax(adv))
-            gains[j, k] = adv[i]
-            ends[j, k] = seen[j] + (1.0 if k == 0 else -1.0) * i * res
+        # Along each ray: the stretch before it first comes within the margin of a wall
+        # (or leaves the grid), and the best advance along the corridor within it.
+        bad = D > max(band, d0 + 1e-9)
+        first = bad.argmax(axis=1)
+        last = np.where(bad[_RAYS, first], first - 1, L - 1)
+        adv = forward * (S - s0)
+        adv[self._ray_cols > last[:, None]] = -np.inf
+        i = adv.argmax(axis=1)
+        ok = last > 0
+        gains = np.where(ok, adv[_RAYS, i], 0.0).reshape(2, 2)
+        ends = np.where(ok, seen[_RAY_JOINT] + _RAY_SIGN * i * res, 0.0).reshape(2, 2)
         best_k = np.argmax(gains, axis=1)
         best_gain = gains[np.arange(2), best_k]
         other = 1 - attended

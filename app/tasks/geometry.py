@@ -81,10 +81,18 @@ class DistanceField:
         self._dist_flat, self._arc_flat = dist, arc
         self._inv_res = 1.0 / self.res
         self._max_idx = np.array(self.shape, dtype=np.int64) - 1
+        self._strides = np.array([self.shape[1], 1], dtype=np.int64)
+        self._pads: dict[int, tuple[np.ndarray, np.ndarray, int, np.ndarray]] = {}
 
     def lookup(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(distance, arc length) at the grid cell nearest each point of ``x`` (m, 2)."""
         f = (x - self.lo) * self._inv_res + 0.5
+        lo_f = f.min(axis=0).tolist()
+        hi_f = f.max(axis=0).tolist()
+        if lo_f[0] >= 0.0 and lo_f[1] >= 0.0 and hi_f[0] < self.shape[0] and hi_f[1] < self.shape[1]:
+            # Every point inside the grid (the common case): no clipping, no masking.
+            flat = f.astype(np.int64) @ self._strides
+            return self._dist_flat.take(flat), self._arc_flat.take(flat)
         outside = (f < 0.0).any(axis=1) | (f[:, 0] >= self.shape[0]) | (f[:, 1] >= self.shape[1])
         idx = f.astype(np.int64)
         np.minimum(np.maximum(idx, 0, out=idx), self._max_idx, out=idx)
@@ -93,18 +101,41 @@ class DistanceField:
         d[outside] = np.inf
         return d, self._arc_flat.take(flat)
 
-    def axis_ray(self, x: np.ndarray, axis: int, sign: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """(distance, arc length) along a ray from ``x`` in direction ``sign`` of ``axis``.
+    def axis_rays(self, x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(distance, arc length, length) of the four rays from ``x`` along the axes.
 
-        Sampled at the grid's resolution (sample ``i`` is ``i * resolution`` away),
-        up to ``n`` samples or the grid's edge: slices of the grid, no interpolation.
+        The rays go along +axis 0, -axis 0, +axis 1, -axis 1 (in that order) from
+        the grid cell nearest ``x``, sampled at the grid's resolution (sample ``i``
+        is ``i * resolution`` away): slices of the grid, no interpolation. Returns
+        arrays of shape ``(4, n)`` and the number of samples of each ray inside the
+        grid, shape ``(4,)``; samples beyond a ray's length have distance ``inf``
+        (arc length 0). A point outside the grid gives rays of length 1 with
+        distance ``inf``.
         """
+        pad = self._padded(n)
         ix = int(round((float(x[0]) - self.lo[0]) / self.res))
         iy = int(round((float(x[1]) - self.lo[1]) / self.res))
-        if not (0 <= ix < self.shape[0] and 0 <= iy < self.shape[1]):
-            return np.full(1, np.inf), np.zeros(1)
-        if axis == 0:
-            sl = slice(ix, min(ix + n, self.shape[0])) if sign > 0 else slice(ix, max(ix - n, -1) if ix - n >= 0 else None, -1)
-            return self.dist[sl, iy], self.arc[sl, iy]
-        sl = slice(iy, min(iy + n, self.shape[1])) if sign > 0 else slice(iy, max(iy - n, -1) if iy - n >= 0 else None, -1)
-        return self.dist[ix, sl], self.arc[ix, sl]
+        nx, ny = self.shape
+        if not (0 <= ix < nx and 0 <= iy < ny):
+            d = np.full((4, n), np.inf)
+            return d, np.zeros((4, n)), np.ones(4, dtype=np.int64)
+        dist_p, arc_p, width, steps = pad
+        flat = steps + ((ix + n) * width + iy + n)
+        lengths = np.array([min(n, nx - ix), min(n, ix + 1), min(n, ny - iy), min(n, iy + 1)])
+        return dist_p.take(flat), arc_p.take(flat), lengths
+
+    def _padded(self, n: int) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+        """The grid padded by ``n`` cells of distance inf on each side (flattened), its
+        row width, and the flat offsets of the four rays' samples (built once per n)."""
+        cached = self._pads.get(n)
+        if cached is None:
+            nx, ny = self.shape
+            dist = np.full((nx + 2 * n, ny + 2 * n), np.inf)
+            arc = np.zeros_like(dist)
+            dist[n:n + nx, n:n + ny] = self.dist
+            arc[n:n + nx, n:n + ny] = self.arc
+            width = ny + 2 * n
+            i = np.arange(n, dtype=np.int64)
+            steps = np.stack([i * width, -i * width, i, -i])
+            cached = self._pads[n] = (dist.ravel(), arc.ravel(), width, steps)
+        return cached

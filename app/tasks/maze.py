@@ -67,7 +67,7 @@ class MazeTask(Task):
 
     @property
     def target_rad(self) -> np.ndarray:
-        return self.barriers[self.target]
+        return self.centerline.points[0 if self.target == "start" else -1]
 
     def wall_distance(self, angles_rad: np.ndarray) -> float:
         """Distance from the centreline (> half_width: touching a wall)."""
