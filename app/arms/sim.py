@@ -24,6 +24,7 @@ runs headless on a simulated clock and live on the real one.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Iterable
 
@@ -60,7 +61,9 @@ class SimulatedArm(ArmBackend):
         self.clock = clock if clock is not None else SimClock()
         self.lo, self.hi = config.limits_rad(margin=False)
         self.cap = config.speed_cap_rad_s
+        self._neg_cap = -self.cap
         n = config.n_joints
+        self._n = n
         q0 = np.zeros(n) if initial_rad is None else np.asarray(initial_rad, dtype=np.float64)
         self.angles_rad = np.clip(q0, self.lo, self.hi)
         self.velocity_rad_s = np.zeros(n)
@@ -156,10 +159,11 @@ class SimulatedArm(ArmBackend):
             raise BackendError("simulated arm: no connection")
         self._advance()
         v = np.asarray(velocity_rad_s, dtype=np.float64)
-        if v.shape != (self.config.n_joints,):
-            raise ValueError(f"expected {self.config.n_joints} velocities, got shape {v.shape}")
-        v = np.where(np.isfinite(v), v, 0.0)
-        v = np.minimum(np.maximum(v, -self.cap), self.cap)
+        if v.shape != (self._n,):
+            raise ValueError(f"expected {self._n} velocities, got shape {v.shape}")
+        if not math.isfinite(np.add.reduce(v)):  # one reduction for the common, finite case
+            v = np.where(np.isfinite(v), v, 0.0)
+        v = np.minimum(np.maximum(v, self._neg_cap), self.cap)
         sent = v
         for name in self.faults:
             if name.startswith("stuck:"):

@@ -90,6 +90,9 @@ class SimulatedUser:
         self.cfg = config
         self.dt_s = 1.0 / rate_hz
         self.rng = np.random.default_rng(config.seed)
+        self._normals: list[float] = []
+        """Standard normal draws of ``rng``, drawn in batches (the same sequence as one
+        draw at a time) and used from the end."""
         self._obs: deque[tuple[float, np.ndarray]] = deque()
         self._noise = 0.0
         self._noise_a = math.exp(-self.dt_s / config.noise_corr_s)
@@ -155,7 +158,9 @@ class SimulatedUser:
         err = self._target - float(seen[self._joint])
         c = self.cfg
         mag = min(1.0, max(c.min_signal, abs(err) / (c.time_constant_s * c.speed_rad_s)))
-        self._noise = self._noise * self._noise_a + self._noise_b * float(self.rng.standard_normal())
+        if not self._normals:
+            self._normals = self.rng.standard_normal(1024).tolist()[::-1]
+        self._noise = self._noise * self._noise_a + self._noise_b * self._normals.pop()
         return max(-1.0, min(1.0, math.copysign(mag, err) + self._noise))
 
     # -- planners -----------------------------------------------------------------
