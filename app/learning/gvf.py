@@ -37,6 +37,9 @@ Implementation notes (numpy only, no I/O):
   (which made a 32-GVF decay 17x slower in ``shared/notes/measured.md``).
   Bounding the scale keeps ``W`` and ``E`` within ~1e3 of ``w`` and ``e``:
   rounding stays near 1e-13 of the weights.
+* With a few GVFs (the paper's two) numpy's per-call cost dominates the
+  per-GVF arithmetic, so steps without a fold do it on plain floats; the
+  array path does the same operations for many GVFs and on fold steps.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ _FOLD_BELOW = 1e-3
 """Fold the trace scale into the stored trace before it falls below this: keeps
 ``W`` and ``E`` within ~1e3 of ``w`` and ``e``, so rounding stays ~1e-13."""
 _ZERO_BELOW = 1e-30
+_FEW_GVFS = 4
+"""Up to this many GVFs, a step's per-GVF arithmetic runs on plain floats."""
 
 
 def gamma_for_horizon(steps: float) -> float:
@@ -107,6 +112,8 @@ class TrueOnlineTD:
     def _schedule(self) -> None:
         """Precompute gamma*lambda and how many decays the scale may take before a fold."""
         self._gl = self.gamma * self.lam
+        self._gl_f = self._gl.tolist()
+        self._gamma_f = self.gamma.tolist()
         g = float(self._gl.min())
         # The largest k with g**k >= _FOLD_BELOW (0 when g == 0: fold every step).
         self._fold_every = 0 if g <= 0.0 else int(np.log(_FOLD_BELOW) / np.log(g))
@@ -190,6 +197,8 @@ class TrueOnlineTD:
         if not assume_unique:
             active = np.unique(active)
             active_next = np.unique(active_next)
+        if self.n_gvfs <= _FEW_GVFS and self._since_fold < self._fold_every:
+            return self._update_few(active, cumulant, active_next)
         m, g, ones = self._m, self.n_gvfs, self._ones
         acc = self._acc
 
@@ -226,6 +235,42 @@ class TrueOnlineTD:
         self.delta = delta
         s = np.dot(m.take(active_next, axis=1), ones[: m_n.shape[1]])
         return s[:g] + acc * s[g:]
+
+    def _update_few(self, active: np.ndarray, cumulant: np.ndarray, active_next: np.ndarray) -> np.ndarray:
+        """:meth:`update` for a few GVFs on a step without a fold: the same equations,
+        with the per-GVF arithmetic on plain floats (numpy's per-call cost dominates
+        at this size; the results are the same IEEE operations)."""
+        m, g, ones = self._m, self.n_gvfs, self._ones
+        m_a = m.take(active, axis=1)
+        s = np.dot(m_a, ones[: m_a.shape[1]]).tolist()
+        sn = np.dot(m.take(active_next, axis=1), ones[: active_next.size]).tolist()
+        acc, scale = self._acc.tolist(), self._scale.tolist()
+        v_olds = None if self.v_old is None else self.v_old.tolist()
+        alpha = self.alpha
+        col_w, col_e, v_nexts, deltas, new_acc, new_scale = [], [], [], [], [], []
+        for j, (c, gam, gl) in enumerate(zip(cumulant.tolist(), self._gamma_f, self._gl_f)):
+            a = acc[j]
+            v = s[j] + a * s[g + j]  # w_t^T phi_t
+            v_next = sn[j] + a * sn[g + j]  # w_t^T phi_{t+1}
+            v_old = v if v_olds is None else v_olds[j]
+            delta = c + gam * v_next - v_old  # (2)
+            e_phi = s[g + j] * scale[j]
+            sc = scale[j] * gl
+            inc = alpha * (1.0 - gl * e_phi) / sc  # (3)
+            col_w.append(alpha * (v_old - v) - a * inc)  # (4), phi term and compensation
+            col_e.append(inc)
+            new_acc.append(a + delta * sc)  # (4), delta e_t
+            new_scale.append(sc)
+            v_nexts.append(v_next)
+            deltas.append(delta)
+        self._since_fold += 1
+        m[:, active] = m_a + np.array(col_w + col_e)[:, None]
+        self._acc[:] = new_acc
+        self._scale[:] = new_scale
+        self.v_old = np.array(v_nexts)
+        self.delta = np.array(deltas)
+        p = np.dot(m.take(active_next, axis=1), ones[: active_next.size]).tolist()
+        return np.array([p[j] + new_acc[j] * p[g + j] for j in range(g)])
 
     def _materialize(self) -> None:
         """Fold the deferred ``delta e`` terms into the weights: ``W += acc E``, ``acc = 0``."""

@@ -140,18 +140,21 @@ def test_three_steps_two_gvfs_match_dense_equations() -> None:
             assert_allclose(steps[t][j], w_ref @ phis[t + 1], rtol=1e-13, atol=1e-15)
 
 
-def test_long_stream_matches_dense_equations_through_many_folds() -> None:
+@pytest.mark.parametrize("gammas", [[0.95, 0.99], [0.5, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995]])
+def test_long_stream_matches_dense_equations_through_many_folds(gammas: list[float]) -> None:
     # The learner defers the dense terms (trace decay into a scale, delta e into an
     # accumulator) and folds them in every ~67 steps at gamma lambda = 0.9025; over
     # thousands of steps, without reading w in between (reading w folds), its
-    # predictions must stay those of the dense equations.
+    # predictions must stay those of the dense equations. Two GVFs take the
+    # plain-float path between folds, eight the array path.
     rng = np.random.default_rng(11)
     n, T, lam, alpha = 120, 3000, 0.95, 0.3 / 13
-    gammas = np.array([0.95, 0.99])
-    w0 = rng.normal(0.0, 0.1, size=(n, 2))
+    gammas = np.array(gammas)
+    k = gammas.size
+    w0 = rng.normal(0.0, 0.1, size=(n, k))
     actives = [np.sort(rng.choice(n, 12, replace=False)) for _ in range(T + 1)]
-    cum = rng.normal(size=(T, 2))
-    td = TrueOnlineTD(n, 2, alpha=alpha, lam=lam, gamma=gammas, w0=w0)
+    cum = rng.normal(size=(T, k))
+    td = TrueOnlineTD(n, k, alpha=alpha, lam=lam, gamma=gammas, w0=w0)
     preds = np.array([td.update(actives[t], cum[t], actives[t + 1], assume_unique=True) for t in range(T)])
     for j, g in enumerate(gammas):
         phis = [dense(a, n) for a in actives]
