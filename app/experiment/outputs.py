@@ -83,6 +83,27 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+def _write_columns_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
+    """Equal-length columns as CSV (floats as ``%.6g``), one ``%`` format per row.
+
+    The same bytes as :mod:`csv` with its default dialect (``\\r\\n`` line ends),
+    which stays the fallback when a text value would need quoting.
+    """
+    names = list(cols)
+    text = [n for n in names if cols[n].dtype.kind not in "fiub"]
+    if any(any(ch in str(v) for ch in ',"\r\n') for n in text for v in np.unique(cols[n])):
+        with path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(names)
+            w.writerows(zip(*[[_fmt(v) for v in cols[n].tolist()] if cols[n].dtype.kind == "f"
+                              else cols[n].tolist() for n in names]))
+        return
+    fmt = ",".join("%.6g" if cols[n].dtype.kind == "f" else "%s" for n in names) + "\r\n"
+    with path.open("w", newline="") as f:
+        f.write(",".join(names) + "\r\n")
+        f.writelines([fmt % row for row in zip(*[cols[n].tolist() for n in names])])
+
+
 def write_outputs(result: ExperimentResult, out_dir: Path, summary: dict[str, Any], *,
                   figures: bool = True) -> dict[str, Path]:
     """Write the log, circuits, summary and figures into ``out_dir``; return the paths."""
@@ -92,12 +113,7 @@ def write_outputs(result: ExperimentResult, out_dir: Path, summary: dict[str, An
 
     p = out_dir / "steps.csv"
     names = list(cols)
-    with p.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(names)
-        columns = [cols[n].tolist() for n in names]
-        w.writerows(zip(*[[_fmt(v) for v in c] if cols[n].dtype.kind == "f" else c
-                          for n, c in zip(names, columns)]))
+    _write_columns_csv(p, cols)
     paths["steps"] = p
 
     p = out_dir / "circuits.csv"
