@@ -85,6 +85,7 @@ class FeatureVector:
         self._decay = float(config.trace_decay)
         self._one_minus_decay = 1.0 - self._decay
         self._qscale = self.coder.n_tilings / self.coder.width
+        self._q_max = int(1.0 * self._qscale)
         self._flags = np.zeros(self.n_features, dtype=bool)
         self._last_key: tuple[int, ...] | None = None
         self._last_active = np.empty(0, dtype=np.int64)
@@ -129,10 +130,10 @@ class FeatureVector:
             d, c = self._decay, self._one_minus_decay
             tr = [d * t + c * x for t, x in zip(self._tr, u)]
         self._tr = tr
-        # The tile coder's quantize() on [u, tr] (both already in [0, 1]; x >= 0, so
-        # int() truncation is floor).
-        qs = self._qscale
-        key = tuple([int(x * qs) for x in u] + [int(x * qs) for x in tr])
+        # The tile coder's quantize() on [u, tr]: both are in [0, 1] (tr up to
+        # rounding, hence the min), x >= 0, so int() truncation is floor.
+        qs, q_max = self._qscale, self._q_max
+        key = tuple([int(x * qs) for x in u] + [min(int(x * qs), q_max) for x in tr])
         if key == self._last_key:
             # Same quanta, same tiles: the arm at rest or moving slowly (common).
             return self._last_active
