@@ -105,6 +105,8 @@ class SimulatedUser:
         self._hold = True
         self._leg_key: object = None
         self._last_wall_d: float | None = None
+        self._memo_key: tuple[object, ...] | None = None
+        self._memo_plan: tuple[int, float, bool, object, float | None] = (0, 0.0, True, None, None)
         self._ray_n = 201  # maze look-ahead along an axis: 0.4 rad in 2 mrad cells
         self._ray_cols = np.arange(self._ray_n)
         if isinstance(task, MazeTask):
@@ -193,6 +195,19 @@ class SimulatedUser:
         self._home_in(seen, task.target_rad, task.tolerance_rad, order, attended, new_leg)
 
     def _plan_maze(self, t_s: float, seen: np.ndarray, attended: int) -> None:
+        """:meth:`_plan_maze_now`, remembered for the last inputs: while nothing the
+        plan depends on changed (the arm at rest, holding at a barrier: ~40% of the
+        plans) the same plan comes out, so it is not worked out again."""
+        task: MazeTask = self.task  # type: ignore[assignment]
+        key = (seen.tobytes(), attended, task.target, len(task.circuits), self._leg_key, self._last_wall_d)
+        if key == self._memo_key:
+            self._joint, self._target, self._hold, self._leg_key, self._last_wall_d = self._memo_plan
+            return
+        self._plan_maze_now(t_s, seen, attended)
+        self._memo_key = key
+        self._memo_plan = (self._joint, self._target, self._hold, self._leg_key, self._last_wall_d)
+
+    def _plan_maze_now(self, t_s: float, seen: np.ndarray, attended: int) -> None:
         task: MazeTask = self.task  # type: ignore[assignment]
         c = self.cfg
         line = task.centerline

@@ -204,8 +204,7 @@ class TrueOnlineTD:
 
         m_a = m.take(active, axis=1)  # W and E on phi_t, (2g, n_active)
         s = np.dot(m_a, ones[: m_a.shape[1]])  # row sums (a dot beats add.reduce here)
-        m_n = m.take(active_next, axis=1)
-        s_next = np.dot(m_n, ones[: m_n.shape[1]])
+        s_next = s if active_next is active else np.dot(m.take(active_next, axis=1), ones[: active_next.size])
         e_phi = s[g:]  # E^T phi_t (times scale: e_{t-1}^T phi_t)
         v = s[:g] + acc * e_phi  # w_t^T phi_t
         v_next = s_next[:g] + acc * s_next[g:]  # w_t^T phi_{t+1}
@@ -233,7 +232,7 @@ class TrueOnlineTD:
 
         self.v_old = v_next
         self.delta = delta
-        s = np.dot(m.take(active_next, axis=1), ones[: m_n.shape[1]])
+        s = np.dot(m.take(active_next, axis=1), ones[: active_next.size])
         return s[:g] + acc * s[g:]
 
     def _update_few(self, active: np.ndarray, cumulant: np.ndarray, active_next: np.ndarray) -> np.ndarray:
@@ -243,7 +242,9 @@ class TrueOnlineTD:
         m, g, ones = self._m, self.n_gvfs, self._ones
         m_a = m.take(active, axis=1)
         s = np.dot(m_a, ones[: m_a.shape[1]]).tolist()
-        sn = np.dot(m.take(active_next, axis=1), ones[: active_next.size]).tolist()
+        # The same features again (the arm at rest: the feature cache hands back the
+        # same array) need no second gather.
+        sn = s if active_next is active else np.dot(m.take(active_next, axis=1), ones[: active_next.size]).tolist()
         acc, scale = self._acc.tolist(), self._scale.tolist()
         v_olds = None if self.v_old is None else self.v_old.tolist()
         alpha = self.alpha

@@ -153,6 +153,8 @@ def test_long_stream_matches_dense_equations_through_many_folds(gammas: list[flo
     k = gammas.size
     w0 = rng.normal(0.0, 0.1, size=(n, k))
     actives = [np.sort(rng.choice(n, 12, replace=False)) for _ in range(T + 1)]
+    for t in range(0, T, 3):  # runs of the very same array (the arm at rest)
+        actives[t + 1] = actives[t]
     cum = rng.normal(size=(T, k))
     td = TrueOnlineTD(n, k, alpha=alpha, lam=lam, gamma=gammas, w0=w0)
     preds = np.array([td.update(actives[t], cum[t], actives[t + 1], assume_unique=True) for t in range(T)])
