@@ -141,7 +141,7 @@ class FeatureVector:
         flags[:] = False
         flags[self.coder.indices_of_quanta(np.array(key, dtype=np.int64))] = True
         flags[self.bias_index] = True
-        active = np.flatnonzero(flags)
+        active = flags.nonzero()[0]  # sorted, unique
         active.flags.writeable = False  # shared between calls: nobody may edit it
         self._last_key, self._last_active = key, active
         return active
