@@ -149,8 +149,8 @@ class TrueOnlineTD:
     @property
     def w(self) -> np.ndarray:
         """The weights ``w_t``, shape ``(n_features, n_gvfs)``: a writable view, valid
-        until the next :meth:`update` (reading it folds the deferred ``delta e`` terms
-        in, a dense pass)."""
+        until the next :meth:`update` (reading it adds the deferred ``delta e`` terms
+        into ``W``: one dense pass)."""
         self._materialize()
         return self._W.T
 

@@ -203,10 +203,17 @@ class Session:
             self._stale_count = 0
             self._last_read_t = reading.time_s
         q_all = reading.angles_rad
+        q_list = q_all.tolist()
         # One test for NaN/inf and for readings well outside the limits (NaN fails
         # both sides); on plain floats, as there are only a handful of joints.
-        if not all(lo <= x <= hi for x, lo, hi in zip(q_all.tolist(), self._lo_sane, self._hi_sane)):
-            reason = "non-finite joint reading" if not np.isfinite(q_all).all() else "joint reading outside limits"
+        if len(q_list) != len(self._lo_sane) or not all(
+                lo <= x <= hi for x, lo, hi in zip(q_list, self._lo_sane, self._hi_sane)):
+            if len(q_list) != len(self._lo_sane):
+                reason = f"reading of {len(q_list)} joints, expected {len(self._lo_sane)}"
+            elif not np.isfinite(q_all).all():
+                reason = "non-finite joint reading"
+            else:
+                reason = "joint reading outside limits"
             self._latch(t, reason, i)
             return self._record(i, t, user, self.angles, zeros, zeros, False)
         if self._track_tol is not None and self._tracking_fault(q_all, reading.time_s, t, i):

@@ -176,6 +176,20 @@ def test_reading_far_outside_limits_is_a_fault() -> None:
     assert_array_equal(rec.command_rad_s, 0.0)
 
 
+def test_reading_with_the_wrong_number_of_joints_is_a_fault() -> None:
+    session, arm, clock, sent = make()
+    read = arm.read
+
+    def short_read():
+        r = read()
+        return r._replace(angles_rad=r.angles_rad[:3])
+
+    arm.read = short_read  # type: ignore[method-assign]
+    rec = session.step(UserInput(0.5))
+    assert rec.fault == "reading of 3 joints, expected 5"
+    assert not sent or not np.any(sent[-1])  # nothing but hold reached the arm
+
+
 def test_learning_off_leaves_weights_unchanged() -> None:
     session, arm, clock, _ = make(learner=LearnerSettings(learning=False))
     w0 = session.td.w.copy()
