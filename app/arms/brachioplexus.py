@@ -36,7 +36,7 @@ from app.arms.base import ArmBackend, ArmReading, BackendError, register_backend
 from app.arms.config import ArmConfig
 from app.arms.mx import MX_SPEED_UNIT_RAD_S, GoalSpeedCommander, ServoCommand, decode_directional
 from app.arms.protocol_bento import PacketError, decode_state, encode_command
-from app.session.clock import Clock, RealClock
+from app.core.clock import Clock, RealClock
 
 __all__ = ["BrachIOplexusArm"]
 

@@ -48,7 +48,7 @@ from app.arms.protocol_dynamixel import (
     HARDWARE_ERRORS, PING, READ, WRITE, FrameParser, bulk_read_packet, error_names,
     instruction_packet, sync_write_packet,
 )
-from app.session.clock import Clock, RealClock
+from app.core.clock import Clock, RealClock
 
 __all__ = ["DynamixelArm", "MX_ADDR"]
 

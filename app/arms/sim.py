@@ -18,7 +18,7 @@ joint limits (a joint driven into a limit stops there). Options, all seeded:
   (commands take effect 0.5 s late), ``stale`` (the sensor stops updating),
   ``out_of_range`` (a reading beyond the joint limits).
 
-Time comes from a clock object (:mod:`app.session.clock`), so the same simulator
+Time comes from a clock object (:mod:`app.core.clock`), so the same simulator
 runs headless on a simulated clock and live on the real one.
 """
 
@@ -32,7 +32,7 @@ import numpy as np
 
 from app.arms.base import ArmBackend, ArmReading, BackendError, register_backend
 from app.arms.config import ArmConfig
-from app.session.clock import Clock, SimClock
+from app.core.clock import Clock, SimClock
 
 __all__ = ["SimulatedArm", "FAULTS"]
 

@@ -8,28 +8,48 @@ step boundary.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
-__all__ = ["ControlSettings", "Mode", "MODES"]
+from app.core.fields import FieldSpec, FieldTable
+
+__all__ = ["ControlSettings", "Mode", "MODES", "CONTROL_FIELDS", "PAPER_K", "paper_k"]
 
 Mode = Literal["tpc", "dpcc"]
-MODES: tuple[str, ...] = ("tpc", "dpcc")
+MODES: tuple[str, ...] = get_args(Mode)
+
+PAPER_K: dict[str, float] = {"maze": 0.1, "waypoints": 0.025}
+"""The paper's DPCC gain per task kind (maze: 0.1; waypoints: 0.5 / 20 = 0.025)."""
 
 
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
+def paper_k(task_kind: str) -> float:
+    """The paper's k for a task kind (0.1, the maze's, for a kind the paper did not run)."""
+    return PAPER_K.get(task_kind, 0.1)
+
+
+CONTROL_FIELDS = FieldTable((
+    FieldSpec("mode", str, choices=MODES, doc="tpc: the user alone; dpcc: unattended joints follow predictions"),
+    FieldSpec("k", float, lo=0.0, hi=1.0, lo_open=True, step=0.005,
+              doc="DPCC gain (Eq. 1): the fraction of the way to the prediction per step"),
+    FieldSpec("rate_hz", float, lo=1.0, hi=200.0, step=1.0, doc="loop and Eq. 1 update rate (Hz)"),
+    FieldSpec("user_speed_rad_s", float, lo=0.0, hi=5.0, lo_open=True, step=0.01,
+              doc="attended joint speed at full signal (rad/s)"),
+    FieldSpec("hold_after_toggle_s", float, lo=0.0, hi=10.0, step=0.05,
+              doc="unattended joints are held this long after a toggle (s)"),
+    FieldSpec("deadband", float, lo=0.0, hi=1.0, hi_open=True, step=0.01,
+              doc="|signal| at or below this is no movement"),
+    FieldSpec("automation_speed_cap_rad_s", float, lo=0.0, hi=10.0, lo_open=True, step=0.05,
+              doc="speed cap of joints moved by automation (rad/s)"),
+))
+"""Range and choices of every control setting: the one definition that the dataclass,
+the API schema, the CLI and the dashboard derive theirs from (:mod:`app.core.fields`).
+rate_hz stops at 200 Hz: the live loop cannot keep a faster grid in Python, and a
+headless run at the paper's 30 Hz needs nothing faster."""
 
 
 @dataclass(frozen=True)
 class ControlSettings:
-    """How user input and predictions become joint velocity commands."""
+    """How user input and predictions become joint velocity commands (ranges: :data:`CONTROL_FIELDS`)."""
 
     mode: Mode = "tpc"
     """``tpc``: the user alone; ``dpcc``: unattended joints follow predictions (Eq. 1)."""
@@ -37,7 +57,7 @@ class ControlSettings:
     """DPCC gain, 0 < k <= 1 (paper: 0.1 maze, 0.025 waypoints). k > 1 would
     overshoot the prediction within a single step, so it is refused."""
     rate_hz: float = 30.0
-    """Update rate r of Eq. 1 and of the loop (paper: 30 Hz)."""
+    """Update rate r of Eq. 1 and of the loop (paper: 30 Hz), in [1, 200]."""
     user_speed_rad_s: float = 0.2
     """Speed of the attended joint at full signal (paper: 0.2 rad/s)."""
     hold_after_toggle_s: float = 0.5
@@ -49,23 +69,8 @@ class ControlSettings:
     attached to a person needs one. The arm's own cap still applies on top."""
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {list(MODES)}, got {self.mode!r}")
-        k = _finite("k", self.k)
-        if not 0.0 < k <= 1.0:
-            raise ValueError(f"k must be in (0, 1], got {self.k!r}")
-        if not 1.0 <= _finite("rate_hz", self.rate_hz) <= 1000.0:
-            raise ValueError(f"rate_hz must be in [1, 1000], got {self.rate_hz!r}")
-        if not 0.0 < _finite("user_speed_rad_s", self.user_speed_rad_s) <= 5.0:
-            raise ValueError(f"user_speed_rad_s must be in (0, 5], got {self.user_speed_rad_s!r}")
-        if not 0.0 <= _finite("hold_after_toggle_s", self.hold_after_toggle_s) <= 10.0:
-            raise ValueError(f"hold_after_toggle_s must be in [0, 10], got {self.hold_after_toggle_s!r}")
-        if not 0.0 <= _finite("deadband", self.deadband) < 1.0:
-            raise ValueError(f"deadband must be in [0, 1), got {self.deadband!r}")
-        if not 0.0 < _finite("automation_speed_cap_rad_s", self.automation_speed_cap_rad_s) <= 10.0:
-            raise ValueError(
-                f"automation_speed_cap_rad_s must be in (0, 10], got {self.automation_speed_cap_rad_s!r}"
-            )
+        for spec in CONTROL_FIELDS:
+            spec.check(getattr(self, spec.name))  # ValueError naming the field and its range
 
     @property
     def dt_s(self) -> float:

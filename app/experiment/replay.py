@@ -18,6 +18,7 @@ import numpy as np
 
 from app.learning.features import FeatureVector
 from app.learning.gvf import TrueOnlineTD, ideal_outcome, nrmse
+from app.session.recording import MCAP_FILE, STEPS_FILE, mcap_columns, read_mcap, read_steps
 
 __all__ = ["load_session", "replay", "export"]
 
@@ -25,7 +26,7 @@ __all__ = ["load_session", "replay", "export"]
 def _find_log(path: Path) -> Path:
     path = Path(path)
     if path.is_dir():
-        for name in ("session.mcap", "steps.csv"):
+        for name in (MCAP_FILE, STEPS_FILE):
             if (path / name).is_file():
                 return path / name
         raise ValueError(f"no session.mcap or steps.csv in {path}")
@@ -38,26 +39,15 @@ def load_session(path: Path) -> dict[str, Any]:
     """Columns of a recorded session (from session.mcap, or steps.csv as a fallback)."""
     log = _find_log(path)
     if log.suffix == ".mcap":
-        from app.live.recorder import read_mcap
-
         steps, _ = read_mcap(log)
         if not steps:
             raise ValueError(f"{log} holds no steps")
-        joints = steps[0]["joints"]
-        cols: dict[str, Any] = {k: np.array([s[k] for s in steps]) for k in
-                                ("step", "t_s", "mode", "circuit", "attended", "signal", "toggle", "dpcc_engaged")}
-        for key in ("angle_rad", "prediction_rad", "command_rad_s", "requested_rad_s", "td_error"):
-            arr = np.array([s[key] for s in steps], dtype=np.float64)
-            for j, name in enumerate(joints):
-                cols[f"{name}_{key}"] = arr[:, j]  # the steps.csv column names
-        cols["phase"] = cols.pop("mode")
-        return {"joints": joints, "columns": cols, "source": str(log)}
-    from app.live.recorder import read_steps
-
+        joints, mcols = mcap_columns(steps)  # the steps.csv column names
+        return {"joints": joints, "columns": dict(mcols), "source": str(log)}
     header, rows = read_steps(log)
     raw = {h: [r[i] for r in rows] for i, h in enumerate(header)}
     joints = [h[: -len("_angle_rad")] for h in header if h.endswith("_angle_rad")]
-    cols = {}
+    cols: dict[str, Any] = {}
     for h, v in raw.items():
         try:
             cols[h] = np.array(v, dtype=np.float64)
@@ -137,7 +127,7 @@ def export(path: Path, out: Path, fmt: str = "csv") -> Path:
         with out.open("w", newline="") as f:
             w = csv.writer(f)
             w.writerow(names)
-            w.writerows(zip(*[cols[n].tolist() for n in names]))
+            w.writerows(zip(*[cols[n].tolist() for n in names], strict=True))
         return out
     if fmt == "parquet":
         try:

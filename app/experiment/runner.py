@@ -15,18 +15,16 @@ import numpy as np
 
 from app.arms.config import load_arm_config
 from app.arms.sim import SimulatedArm
-from app.control.settings import ControlSettings
+from app.control.settings import PAPER_K, ControlSettings
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.features import FeatureConfig
 from app.learning.settings import LearnerSettings
 from app.session.clock import SimClock
 from app.session.session import Session, SessionEvent, StepRecord
 from app.tasks import CircuitResult, Task, load_task
+from app.tasks.stats import phase_stats
 
 __all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment", "summarize", "PAPER_K"]
-
-PAPER_K = {"maze": 0.1, "waypoints": 0.025}
-"""The paper's DPCC gain per task kind (maze: 0.1; waypoints: 0.5 / 20 = 0.025)."""
 
 
 @dataclass(frozen=True)
@@ -131,7 +129,7 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
     phases: dict[str, Any] = {}
     for phase in ("tpc", "dpcc"):
         cs = [c for c in result.circuits if c.phase == phase]
-        phases[phase] = _phase_stats(cs)
+        phases[phase] = phase_stats(cs)
     return {
         "task": result.task.name,
         "seed": result.config.seed,
@@ -149,17 +147,5 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
     }
 
 
-def _phase_stats(cs: list[CircuitResult]) -> dict[str, Any]:
-    if not cs:
-        return {"circuits": 0, "toggles": {"mean": None, "std": None, "min": None},
-                "time_s": {"mean": None, "std": None, "min": None}, "contacts": {"mean": None}}
-    tog = np.array([c.toggles for c in cs], dtype=np.float64)
-    tim = np.array([c.time_s for c in cs], dtype=np.float64)
-    con = np.array([c.contacts for c in cs], dtype=np.float64)
-    std = (lambda x: float(x.std(ddof=1)) if x.size > 1 else 0.0)
-    return {
-        "circuits": len(cs),
-        "toggles": {"mean": float(tog.mean()), "std": std(tog), "min": int(tog.min())},
-        "time_s": {"mean": float(tim.mean()), "std": std(tim), "min": float(tim.min())},
-        "contacts": {"mean": float(con.mean())},
-    }
+_phase_stats = phase_stats
+"""Old private name of :func:`app.tasks.stats.phase_stats` (kept importable)."""

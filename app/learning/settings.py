@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-__all__ = ["LearnerSettings"]
+from app.core.fields import FieldSpec, FieldTable
+
+__all__ = ["LearnerSettings", "LEARNER_FIELDS"]
+
+LEARNER_FIELDS = FieldTable((
+    FieldSpec("gamma", float, lo=0.0, hi=1.0, hi_open=True, step=0.001, per_joint=True,
+              doc="GVF discount: one value for all GVFs or one per controlled joint"),
+    FieldSpec("lambda_", float, lo=0.0, hi=1.0, label="lambda", step=0.01, doc="trace decay lambda"),
+    FieldSpec("alpha", float, lo=1e-6, hi=2.0, step=0.01,
+              doc="normalised step size (alpha / active features per update)"),
+    FieldSpec("learning", bool, doc="learning on/off"),
+))
+"""Range of every learner setting: the one definition the dataclass, the API schema,
+the CLI and the dashboard derive theirs from (:mod:`app.core.fields`)."""
 
 
 @dataclass(frozen=True)
@@ -25,24 +37,18 @@ class LearnerSettings:
     """Learning on (the paper kept it on in every phase)."""
 
     def __post_init__(self) -> None:
-        g = self.gamma if isinstance(self.gamma, tuple) else (self.gamma,)
-        if isinstance(self.gamma, (int, float)):
-            object.__setattr__(self, "gamma", (float(self.gamma),))
-            g = self.gamma
-        if len(g) == 0:
-            raise ValueError("gamma needs at least one value")
+        g = self.gamma
+        if isinstance(g, (int, float)):
+            g = (g,)
+        if not isinstance(g, (tuple, list)) or len(g) == 0:
+            raise ValueError(f"gamma needs at least one value, got {self.gamma!r}")
         for x in g:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or not 0.0 <= x < 1.0:
-                raise ValueError(f"gamma must be in [0, 1), got {x!r}")
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not LEARNER_FIELDS["gamma"].contains(x):
+                raise ValueError(f"gamma must be in {LEARNER_FIELDS['gamma'].range_text()}, got {x!r}")
         object.__setattr__(self, "gamma", tuple(float(x) for x in g))
-        lam = self.lambda_
-        if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not math.isfinite(lam) or not 0.0 <= lam <= 1.0:
-            raise ValueError(f"lambda must be in [0, 1], got {lam!r}")
-        a = self.alpha
-        if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) or not 1e-6 <= a <= 2.0:
-            raise ValueError(f"alpha must be in [1e-6, 2], got {a!r}")
-        if not isinstance(self.learning, bool):
-            raise ValueError(f"learning must be true or false, got {self.learning!r}")
+        for spec in LEARNER_FIELDS:
+            if spec.name != "gamma":
+                spec.check(getattr(self, spec.name))  # ValueError naming the field and its range
 
     def gammas(self, n: int) -> tuple[float, ...]:
         """Gamma for each of ``n`` GVFs (a single value is broadcast)."""

@@ -4,11 +4,13 @@ Per session folder:
 
 * ``session.mcap``: the log of record. MCAP (what rosbag2 uses), written with
   chunking off and no compression, flushed every batch, so a process killed
-  mid-write loses at most what was not yet flushed (``shared/notes/measured.md``:
-  1 MiB chunks lost everything on SIGKILL, chunking off lost nothing). Channel
-  ``/steps`` carries one JSON message per control step; ``/events`` carries
-  settings changes, toggles, task events and faults. It opens in Foxglove and
-  the ``mcap`` CLI (``mcap doctor``, ``mcap recover``).
+  mid-write loses at most what was not yet flushed (measured: 1 MiB chunks lost
+  everything on SIGKILL, chunking off lost nothing). Channel ``/steps`` carries
+  one JSON message per control step; ``/events`` carries settings changes,
+  toggles, task events and faults. It opens in Foxglove and the ``mcap`` CLI
+  (``mcap doctor``, ``mcap recover``). Message times are wall-clock: the session
+  clock's time is mapped through one (wall, clock) pair taken when the recorder
+  starts, so every session of a process is stamped when it ran.
 * ``steps.csv`` and ``events.jsonl``: the same, line-oriented, for downloads
   and spreadsheets. Lines are
 written unbuffered-ish (flushed each batch) by a background thread fed through a
@@ -16,6 +18,9 @@ bounded queue, fsynced about once a second; a full queue drops rows and counts
 them rather than stalling the control loop. After a crash every complete line
 is readable; at most the last second of rows can be missing (a torn last line
 is skipped by :func:`read_steps`).
+
+The format itself (file names, columns, channels, schemas, readers) is
+:mod:`app.session.recording`, shared with replay and export.
 """
 
 from __future__ import annotations
@@ -30,49 +35,53 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from app.core.clock import Clock
+from app.session.recording import (
+    EVENT_SCHEMA,
+    EVENTS_FILE,
+    EVENTS_TOPIC,
+    MCAP_FILE,
+    STEP_SCHEMA,
+    STEPS_FILE,
+    STEPS_TOPIC,
+    event_line,
+    read_mcap,
+    read_steps,
+    step_doc,
+    step_header,
+    step_row,
+)
 from app.session.session import SessionEvent, StepRecord
 
 __all__ = ["Recorder", "step_header", "step_row", "read_steps", "read_mcap"]
 
 
-def step_header(joints: tuple[str, ...]) -> list[str]:
-    cols = ["step", "t_s", "phase", "circuit", "attended", "signal", "toggle", "dpcc_engaged", "fault"]
-    for j in joints:
-        cols += [f"{j}_angle_rad", f"{j}_prediction_rad", f"{j}_command_rad_s", f"{j}_requested_rad_s",
-                 f"{j}_td_error"]
-    return cols
-
-
-def step_row(r: StepRecord, joints: tuple[str, ...]) -> list[Any]:
-    row: list[Any] = [r.step, f"{r.t_s:.4f}", r.mode, r.circuit, joints[r.attended], f"{r.signal:.4f}",
-                      int(r.toggle), int(r.dpcc_engaged), r.fault or ""]
-    for j in range(len(joints)):
-        row += [f"{r.angles_rad[j]:.6f}", f"{r.prediction_rad[j]:.6f}", f"{r.command_rad_s[j]:.6f}",
-                f"{r.requested_rad_s[j]:.6f}", f"{r.td_error[j]:.6g}"]
-    return row
-
-
 class Recorder:
-    """Writes step rows and events of one session to ``folder`` from a thread."""
+    """Writes step rows and events of one session to ``folder`` from a thread.
 
-    def __init__(self, folder: Path, joints: tuple[str, ...], *, max_queue: int = 4096,
-                 fsync_every_s: float = 1.0) -> None:
+    ``clock`` is the clock the records' ``t_s`` come from (the session's). The MCAP
+    ``log_time`` of a record is the wall time at which that clock read ``t_s``:
+    ``wall_ns(now) + (t_s - clock.now()) * 1e9`` with both readings taken here, at
+    construction. Without a clock, ``t_s`` counts from the recorder's start.
+    """
+
+    def __init__(self, folder: Path, joints: tuple[str, ...], *, clock: Clock | None = None,
+                 max_queue: int = 4096, fsync_every_s: float = 1.0) -> None:
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.joints = joints
-        self.steps_path = self.folder / "steps.csv"
-        self.events_path = self.folder / "events.jsonl"
+        self.steps_path = self.folder / STEPS_FILE
+        self.events_path = self.folder / EVENTS_FILE
         self._q: queue.Queue[tuple[str, Any] | None] = queue.Queue(maxsize=max_queue)
         self.dropped = 0
         self.written = 0
         self.fsync_every_s = fsync_every_s
-        self.mcap_path = self.folder / "session.mcap"
+        self.mcap_path = self.folder / MCAP_FILE
         self._steps = self.steps_path.open("a", newline="")
         self._events = self.events_path.open("a")
         self._mcap_file = self.mcap_path.open("wb")
-        self._mcap = _McapLog(self._mcap_file)
+        wall_ns, clock_s = time.time_ns(), (clock.now() if clock is not None else 0.0)
+        self._mcap = _McapLog(self._mcap_file, wall_ns - int(round(clock_s * 1e9)))
         if self._steps.tell() == 0:
             csv.writer(self._steps).writerow(step_header(joints))
             self._steps.flush()
@@ -118,8 +127,7 @@ class Recorder:
                     self._mcap.step(obj, self.joints)
                     self.written += 1
                 elif kind == "e":
-                    line = json.dumps({"kind": obj.kind, "t_s": round(obj.t_s, 4), "step": obj.step,
-                                       "detail": obj.detail, "data": _jsonable(obj.data)})
+                    line = event_line(obj)
                     events.append(line)
                     self._mcap.event(obj.t_s, line)
             if buf.tell():
@@ -151,71 +159,27 @@ class Recorder:
             self._mcap_file.close()
 
 
-def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, np.ndarray):
-            out[k] = v.tolist()
-        elif isinstance(v, (np.floating, np.integer)):
-            out[k] = v.item()
-        else:
-            out[k] = v
-    return out
-
-
-def read_steps(path: Path) -> tuple[list[str], list[list[str]]]:
-    """Header and complete rows of a (possibly crash-truncated) steps.csv."""
-    text = Path(path).read_text()
-    lines = text.split("\n")
-    if not text.endswith("\n"):
-        lines = lines[:-1]  # a torn last line
-    rows = list(csv.reader([ln for ln in lines if ln]))
-    return rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
-
-
-_STEP_SCHEMA = {
-    "type": "object", "title": "dpcc.Step",
-    "properties": {
-        "step": {"type": "integer"}, "t_s": {"type": "number"}, "mode": {"type": "string"},
-        "circuit": {"type": "integer"}, "attended": {"type": "string"}, "signal": {"type": "number"},
-        "toggle": {"type": "boolean"}, "dpcc_engaged": {"type": "boolean"}, "fault": {"type": ["string", "null"]},
-        "joints": {"type": "array", "items": {"type": "string"}},
-        "angle_rad": {"type": "array", "items": {"type": "number"}},
-        "prediction_rad": {"type": "array", "items": {"type": "number"}},
-        "command_rad_s": {"type": "array", "items": {"type": "number"}},
-        "requested_rad_s": {"type": "array", "items": {"type": "number"}},
-        "td_error": {"type": "array", "items": {"type": "number"}},
-    },
-}
-_EVENT_SCHEMA = {"type": "object", "title": "dpcc.Event",
-                 "properties": {"kind": {"type": "string"}, "t_s": {"type": "number"}, "step": {"type": "integer"},
-                                "detail": {"type": "string"}, "data": {"type": "object"}}}
-
-
 class _McapLog:
     """MCAP writer with chunking off and no compression (crash tolerant)."""
 
-    def __init__(self, f: Any) -> None:
+    def __init__(self, f: Any, epoch_ns: int) -> None:
+        """``epoch_ns``: the wall time (ns since the Unix epoch) at which the session clock read 0."""
         from mcap.writer import CompressionType, Writer
 
         self.w = Writer(f, use_chunking=False, compression=CompressionType.NONE)
         self.w.start(profile="", library="dpcc-arm")
-        s_step = self.w.register_schema("dpcc.Step", "jsonschema", json.dumps(_STEP_SCHEMA).encode())
-        s_ev = self.w.register_schema("dpcc.Event", "jsonschema", json.dumps(_EVENT_SCHEMA).encode())
-        self.ch_step = self.w.register_channel("/steps", "json", s_step)
-        self.ch_event = self.w.register_channel("/events", "json", s_ev)
+        s_step = self.w.register_schema("dpcc.Step", "jsonschema", json.dumps(STEP_SCHEMA).encode())
+        s_ev = self.w.register_schema("dpcc.Event", "jsonschema", json.dumps(EVENT_SCHEMA).encode())
+        self.ch_step = self.w.register_channel(STEPS_TOPIC, "json", s_step)
+        self.ch_event = self.w.register_channel(EVENTS_TOPIC, "json", s_ev)
         self.seq = 0
-        self._t0 = time.time_ns()
+        self._epoch_ns = epoch_ns
 
     def _ns(self, t_s: float) -> int:
-        return self._t0 + int(t_s * 1e9)
+        return self._epoch_ns + int(round(t_s * 1e9))
 
     def step(self, r: StepRecord, joints: tuple[str, ...]) -> None:
-        doc = {"step": r.step, "t_s": r.t_s, "mode": r.mode, "circuit": r.circuit, "attended": joints[r.attended],
-               "signal": r.signal, "toggle": bool(r.toggle), "dpcc_engaged": bool(r.dpcc_engaged), "fault": r.fault,
-               "joints": list(joints), "angle_rad": r.angles_rad.tolist(), "prediction_rad": r.prediction_rad.tolist(),
-               "command_rad_s": r.command_rad_s.tolist(), "requested_rad_s": r.requested_rad_s.tolist(),
-               "td_error": np.asarray(r.td_error).tolist()}
+        doc = step_doc(r, joints)
         self.seq += 1
         ns = self._ns(r.t_s)
         self.w.add_message(self.ch_step, log_time=ns, data=json.dumps(doc).encode(), publish_time=ns, sequence=self.seq)
@@ -227,24 +191,3 @@ class _McapLog:
 
     def finish(self) -> None:
         self.w.finish()
-
-
-def read_mcap(path: Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Steps and events of a session log, also one cut short by a crash."""
-    from mcap.stream_reader import StreamReader
-    from mcap.records import Channel, Message
-
-    steps: list[dict[str, Any]] = []
-    events: list[dict[str, Any]] = []
-    topics: dict[int, str] = {}
-    with Path(path).open("rb") as f:
-        try:
-            for rec in StreamReader(f, skip_magic=False).records:
-                if isinstance(rec, Channel):
-                    topics[rec.id] = rec.topic
-                elif isinstance(rec, Message):
-                    doc = json.loads(rec.data)
-                    (steps if topics.get(rec.channel_id) == "/steps" else events).append(doc)
-        except Exception:  # a torn record at the end of a crashed file: keep what came before
-            pass
-    return steps, events

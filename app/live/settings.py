@@ -9,15 +9,22 @@ thread between two steps. Either every field changes or none does.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from app.control.settings import ControlSettings
-from app.learning.settings import LearnerSettings
-from app.live.loop import INPUT_SOURCES, ControlLoop
+from app.control.settings import CONTROL_FIELDS, Mode
+from app.core.fields import FieldSpec
+from app.learning.settings import LEARNER_FIELDS
+from app.live.input_arbiter import INPUT_FIELDS, InputSource
+from app.live.loop import ControlLoop
 
-__all__ = ["SettingsUpdate", "SettingsRead", "apply_settings", "read_settings", "SettingsError"]
+__all__ = ["SettingsUpdate", "SettingsRead", "apply_settings", "read_settings", "SettingsError", "SETTINGS_FIELDS"]
+
+SETTINGS_FIELDS: tuple[FieldSpec, ...] = (*CONTROL_FIELDS, *LEARNER_FIELDS, *INPUT_FIELDS)
+"""Every live setting, as defined by the layer that owns it. :class:`SettingsUpdate`'s
+constraints are derived from these; ``tests/test_settings_fields.py`` checks that the
+dataclasses, this schema, the CLI and the dashboard agree on every one."""
 
 
 class SettingsError(ValueError):
@@ -29,33 +36,36 @@ class SettingsError(ValueError):
         self.message = message
 
 
-def _finite(v: float | None) -> float | None:
-    if v is not None and not math.isfinite(v):
-        raise ValueError("must be a finite number")
-    return v
+def _c(name: str) -> Any:
+    return Field(None, **CONTROL_FIELDS[name].pydantic())
+
+
+def _l(name: str, **kw: Any) -> Any:
+    return Field(None, **LEARNER_FIELDS[name].pydantic(), **kw)
+
+
+def _i(name: str) -> Any:
+    return Field(None, **INPUT_FIELDS[name].pydantic())
 
 
 class SettingsUpdate(BaseModel):
-    """A partial settings change; omitted fields stay as they are."""
+    """A partial settings change; omitted fields stay as they are (ranges: :data:`SETTINGS_FIELDS`)."""
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True, allow_inf_nan=False, strict=True)
 
-    mode: Literal["tpc", "dpcc"] | None = Field(None, description="tpc: user alone; dpcc: unattended joints follow predictions")
-    k: float | None = Field(None, gt=0.0, le=1.0, description="DPCC gain (Eq. 1), 0 < k <= 1")
-    gamma: float | list[float] | None = Field(
-        None, description="GVF discount in [0, 1): one value for all GVFs or one per controlled joint")
-    lambda_: float | None = Field(None, alias="lambda", ge=0.0, le=1.0, description="trace decay lambda in [0, 1]")
-    alpha: float | None = Field(None, ge=1e-6, le=2.0,
-                                description="normalised step size in [1e-6, 2] (alpha / active features per update)")
-    learning: bool | None = Field(None, description="learning on/off")
-    user_speed_rad_s: float | None = Field(None, gt=0.0, le=5.0, description="attended joint speed at full signal")
-    hold_after_toggle_s: float | None = Field(None, ge=0.0, le=10.0, description="unattended joints held after a toggle")
-    deadband: float | None = Field(None, ge=0.0, lt=1.0, description="|signal| at or below this is no movement")
-    automation_speed_cap_rad_s: float | None = Field(None, gt=0.0, le=10.0, description="speed cap of automated joints")
-    rate_hz: float | None = Field(None, ge=1.0, le=200.0, description="loop and Eq. 1 update rate")
-    input_source: Literal["sim", "browser", "api", "emg"] | None = Field(
-        None, description="who drives the arm (emg: only when serve was given an EMG calibration)")
-    input_timeout_s: float | None = Field(None, gt=0.0, le=5.0, description="deadman: input older than this is signal 0")
+    mode: Mode | None = _c("mode")
+    k: float | None = _c("k")
+    gamma: float | list[float] | None = _l("gamma")
+    lambda_: float | None = _l("lambda_", alias="lambda")
+    alpha: float | None = _l("alpha")
+    learning: bool | None = _l("learning")
+    user_speed_rad_s: float | None = _c("user_speed_rad_s")
+    hold_after_toggle_s: float | None = _c("hold_after_toggle_s")
+    deadband: float | None = _c("deadband")
+    automation_speed_cap_rad_s: float | None = _c("automation_speed_cap_rad_s")
+    rate_hz: float | None = _c("rate_hz")
+    input_source: InputSource | None = _i("input_source")
+    input_timeout_s: float | None = _i("input_timeout_s")
 
     @field_validator("gamma")
     @classmethod
@@ -63,9 +73,10 @@ class SettingsUpdate(BaseModel):
         vals = [v] if isinstance(v, (int, float)) else (v or [])
         if isinstance(v, list) and not v:
             raise ValueError("needs at least one value")
+        spec = LEARNER_FIELDS["gamma"]
         for x in vals:
-            if not math.isfinite(x) or not 0.0 <= x < 1.0:
-                raise ValueError(f"gamma must be in [0, 1), got {x!r}")
+            if not math.isfinite(x) or not spec.contains(x):
+                raise ValueError(f"gamma must be in {spec.range_text()}, got {x!r}")
         return v
 
 
@@ -128,7 +139,8 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
             g = lrn["gamma"]
             g = tuple(g) if isinstance(g, list) else (g,)
             if len(g) not in (1, len(s.joints)):
-                raise SettingsError("gamma", f"give 1 value or {len(s.joints)} (one per joint {list(s.joints)}), got {len(g)}")
+                raise SettingsError(
+                    "gamma", f"give 1 value or {len(s.joints)} (one per joint {list(s.joints)}), got {len(g)}")
             lrn["gamma"] = g
         try:
             new_l = s.learner_settings.replace(**lrn) if lrn else s.learner_settings
@@ -164,5 +176,3 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
 
     return loop.call(swap)
 
-
-assert set(INPUT_SOURCES) == {"sim", "browser", "api", "emg"}

@@ -170,6 +170,21 @@ class Session:
     def clear_fault(self) -> None:
         self.fault = None
 
+    def with_backend(self, backend: ArmBackend) -> "Session":
+        """A session on another (connected) backend that keeps what was learned.
+
+        The new session has this one's task, settings, learner weights and feature
+        traces; the limits and the safety filter come from the new arm's config (it
+        must have the task's joints: ValueError otherwise). It learns no transition
+        across the swap (the next step starts a new stream), and its step count,
+        events and controller state start afresh, as for any new session.
+        """
+        new = Session(backend, self.task, self.clock, control=self.control, learner=self.learner_settings,
+                      features=self.features.config)
+        new.td.load_state_dict(self.td.state_dict())
+        new.features.traces = self.features.traces
+        return new
+
     # -- the step ------------------------------------------------------------------
     def _latch(self, t_s: float, reason: str, step: int) -> None:
         if self.fault is None:

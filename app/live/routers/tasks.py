@@ -7,11 +7,13 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from app.experiment.runner import _phase_stats
 from app.live.loop import ControlLoop
 from app.live.routers.deps import LOOP_CALL_TIMEOUT_S, LoopDep, body_error, jsonable
 from app.live.schemas import CircuitsRead, RunningRead, TaskListRead, TaskRead, TaskUpdate
 from app.tasks import CircuitResult, available_layouts
+from app.tasks.stats import phase_summary
+
+__all__ = ["router", "task_read", "phase_summary", "circuits_so_far"]
 
 router = APIRouter(tags=["task"])
 
@@ -23,10 +25,6 @@ def task_read(loop: ControlLoop) -> TaskRead:
                 "mode": s.control.mode, "layout": s.task.layout(), "progress": s.task.progress()}
 
     return TaskRead(**jsonable(loop.call(read, LOOP_CALL_TIMEOUT_S)))
-
-
-def phase_summary(circuits: list[CircuitResult]) -> dict[str, Any]:
-    return {phase: _phase_stats([c for c in circuits if c.phase == phase]) for phase in ("tpc", "dpcc")}
 
 
 def circuits_so_far(loop: ControlLoop) -> list[CircuitResult]:

@@ -1,0 +1,10 @@
+"""The base layer: what every other layer may import and which imports nothing of the project.
+
+* :mod:`app.core.clock`: the clocks (simulated and real) every step reads time from.
+* :mod:`app.core.fields`: the table format that settings ranges and choices are defined in
+  once, and from which validation, API schemas, CLI options and dashboard widgets derive.
+
+Layers, lowest first (a module imports only from its own layer or lower ones; the test
+``tests/test_layers.py`` checks it): ``core``; ``learning``, ``control``, ``tasks``,
+``arms``, ``inputs``, ``emulators``; ``session``; ``experiment``; ``live``; ``cli``.
+"""
