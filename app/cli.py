@@ -10,6 +10,10 @@ from typing import Sequence
 
 __all__ = ["main"]
 
+# Each option that sets a setting takes its type, choices and the range in its help from
+# the setting's field table (app.core.fields); the value is then checked by the settings
+# dataclass, which uses the same table, so the message is the one the API gives too.
+
 
 def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -25,9 +29,13 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/experiment"), help="output folder")
     p.add_argument("--json", action="store_true", help="print exactly the summary.json document on stdout")
-    p.add_argument("--k", type=float, default=None, help="DPCC gain (default: the paper's, 0.1 maze / 0.025 waypoints)")
-    p.add_argument("--gamma", type=float, default=0.95, help="GVF discount (default 0.95 = 20 steps ahead)")
-    p.add_argument("--rate-hz", type=float, default=30.0)
+    from app.control.settings import CONTROL_FIELDS
+    from app.learning.settings import LEARNER_FIELDS
+
+    k, gamma, rate = CONTROL_FIELDS["k"].cli(), LEARNER_FIELDS["gamma"].cli(), CONTROL_FIELDS["rate_hz"].cli()
+    p.add_argument("--k", default=None, **{**k, "help": k["help"] + " (default: the paper's, 0.1 maze / 0.025 waypoints)"})
+    p.add_argument("--gamma", default=0.95, **{**gamma, "help": gamma["help"] + " (default 0.95 = 20 steps ahead)"})
+    p.add_argument("--rate-hz", default=30.0, **{**rate, "help": rate["help"] + " (default 30)"})
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
@@ -43,9 +51,11 @@ def _replay_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p = sub.add_parser("replay", help="re-run a recorded session's angles through the learner offline and plot it")
     p.add_argument("session", type=Path, help="a session folder (runs/sessions/...) or its session.mcap / steps.csv")
     p.add_argument("--task", default=None, help="the session's task layout: reproduce the live feature range exactly")
-    p.add_argument("--gamma", type=float, default=0.95)
-    p.add_argument("--lambda", dest="lambda_", type=float, default=0.95)
-    p.add_argument("--alpha", type=float, default=0.3)
+    from app.learning.settings import LEARNER_FIELDS
+
+    p.add_argument("--gamma", default=0.95, **LEARNER_FIELDS["gamma"].cli())
+    p.add_argument("--lambda", dest="lambda_", default=0.95, **LEARNER_FIELDS["lambda_"].cli())
+    p.add_argument("--alpha", default=0.3, **LEARNER_FIELDS["alpha"].cli())
     p.add_argument("--out", type=Path, default=None, help="PNG path (default: <session>/replay.png)")
     q = sub.add_parser("export", help="export a recorded session's per-step log as CSV or Parquet")
     q.add_argument("session", type=Path)

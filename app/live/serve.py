@@ -52,8 +52,12 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="backend option, repeatable (e.g. port=/dev/ttyUSB0, state_port=30007; see docs/hardware.md)")
     parser.add_argument("--arm", default="bento_arm", help="arm model under arm_models/ (default bento_arm)")
     parser.add_argument("--task", default="waypoints", help="built-in layout name or PATH to a layout JSON")
-    parser.add_argument("--rate-hz", type=float, default=30.0, help="control rate (default 30)")
-    parser.add_argument("--input-source", default="sim", choices=["sim", "browser", "api", "emg"],
+    from app.control.settings import CONTROL_FIELDS  # ranges and choices: the settings' field tables
+    from app.live.input_arbiter import INPUT_FIELDS
+
+    rate = CONTROL_FIELDS["rate_hz"].cli()
+    parser.add_argument("--rate-hz", default=30.0, **{**rate, "help": rate["help"] + " (default 30)"})
+    parser.add_argument("--input-source", default="sim", choices=INPUT_FIELDS["input_source"].choices,
                         help="who drives the arm at start (default sim: the simulated user)")
     parser.add_argument("--emg-calibration", type=Path, default=None,
                         help="EMG calibration file (python -m app.inputs.emg); enables the emg input source")

@@ -5,6 +5,10 @@ Every change a user makes goes through :func:`app.live.settings.apply_settings`
 and the widget goes back to the loop's value. Settings changed elsewhere (the
 API) are polled with :func:`read_settings` and written into the widgets.
 
+Widget ranges and choices come from the settings' field tables
+(:data:`app.control.settings.CONTROL_FIELDS`, ...), so a widget never offers a value
+the settings path would refuse.
+
 Writing ``handle.value`` from Python runs the widget's ``on_update`` callback at
 once, in the writing thread. Programmatic writes therefore set a thread-local
 flag that the callbacks check, so showing the loop's value never re-applies it
@@ -22,7 +26,10 @@ from typing import Any
 import viser
 from pydantic import ValidationError
 
-from app.live.loop import INPUT_SOURCES, ControlLoop
+from app.control.settings import CONTROL_FIELDS
+from app.learning.settings import LEARNER_FIELDS
+from app.live.input_arbiter import INPUT_FIELDS
+from app.live.loop import ControlLoop
 from app.live.settings import SettingsError, apply_settings, read_settings
 from app.tasks import available_layouts
 
@@ -62,17 +69,20 @@ class Controls:
         if task_name not in tasks:
             tasks.append(task_name)
 
-        self.mode = gui.add_dropdown("Control mode", ("tpc", "dpcc"), initial_value=s["mode"],
+        k_min, k_max, k_step = CONTROL_FIELDS["k"].widget_range()
+        g_min, g_max, g_step = LEARNER_FIELDS["gamma"].widget_range()
+        self.mode = gui.add_dropdown("Control mode", CONTROL_FIELDS["mode"].choices or (), initial_value=s["mode"],
                                      hint="TPC: the user moves one joint at a time. DPCC: joints the user is "
                                           "not moving follow the learned predictions (Eq. 1).")
-        self.k = gui.add_slider("DPCC gain k", min=0.005, max=1.0, step=0.005, initial_value=float(s["k"]),
+        self.k = gui.add_slider("DPCC gain k", min=k_min, max=k_max, step=k_step, initial_value=float(s["k"]),
                                 hint="Eq. 1 gain: the fraction of the way to the prediction per step.")
-        self.gamma = gui.add_number("GVF discount γ", initial_value=float(s["gamma"][0]), min=0.0, max=0.999,
-                                    step=0.001, hint="Prediction timescale: about 1/(1-γ) steps ahead "
+        self.gamma = gui.add_number("GVF discount γ", initial_value=float(s["gamma"][0]), min=g_min, max=g_max,
+                                    step=g_step, hint="Prediction timescale: about 1/(1-γ) steps ahead "
                                                      "(0.95 = 20 steps = 0.67 s at 30 Hz).")
         self.learning = gui.add_checkbox("Learning", initial_value=bool(s["learning"]),
                                          hint="True Online TD(λ) updates on or off.")
-        self.input_source = gui.add_dropdown("Input source", INPUT_SOURCES, initial_value=s["input_source"],
+        self.input_source = gui.add_dropdown("Input source", INPUT_FIELDS["input_source"].choices or (),
+                                             initial_value=s["input_source"],
                                              hint="sim: the simulated user; browser: the input page; api: HTTP.")
         self.task = gui.add_dropdown("Task", tuple(tasks), initial_value=task_name,
                                      hint="Switching starts a new session (the learner starts fresh).")
