@@ -128,10 +128,9 @@ def test_settings_change_lands_between_steps_and_atomically() -> None:
             loop.call(probe)
         k0 = loop.session.control.k
         apply_settings(loop, {"mode": "dpcc", "k": 0.07})
-        loop.call(lambda: None)  # at least one more step boundary
-        import time
-
-        time.sleep(0.2)
+        # Two more step boundaries: the step between them ran with the new settings.
+        loop.call(lambda: None)
+        loop.call(lambda: None)
     finally:
         loop.stop()
     assert not violations
@@ -176,4 +175,46 @@ def test_release_input_stops_a_streaming_client_at_once() -> None:
     loop.release_input("browser")
     rec = loop.tick()
     assert rec.signal == 0.0
+    loop.stop()
+
+
+def test_thread_alive_and_the_error_that_ended_it() -> None:
+    loop = ControlLoop(LoopConfig(task="waypoints"))
+    assert not loop.thread_alive and loop.thread_error is None
+    loop.start()
+    try:
+        assert loop.thread_alive
+        loop.call(lambda: None)  # it steps
+        assert loop.thread_error is None
+
+        def boom(inp):  # type: ignore[no-untyped-def]
+            raise RuntimeError("a bug in the step")
+
+        loop.call(lambda: setattr(loop.session, "step", boom))
+        if loop._thread is not None:
+            loop._thread.join(timeout=5.0)
+        assert not loop.thread_alive
+        assert isinstance(loop.thread_error, RuntimeError) and "a bug in the step" in str(loop.thread_error)
+        # The arm was told to hold when the thread died.
+        assert not np.any(loop.backend.velocity_rad_s)  # type: ignore[attr-defined]
+    finally:
+        loop.stop()
+    assert loop.thread_error is not None  # stop() leaves the reason readable
+
+
+def test_backend_switch_keeps_the_learner_and_starts_a_new_recording(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    clock = FakeClock()
+    loop = _loop(clock, record_dir=tmp_path)
+    for _ in range(40):
+        loop.tick()
+        clock.t += 1 / 30
+    w = loop.session.td.w.copy()
+    first = loop.recorder.folder  # type: ignore[union-attr]
+    old_backend = loop.backend
+    loop.set_backend("sim")
+    assert loop.backend is not old_backend and loop.config.backend == "sim"
+    np.testing.assert_array_equal(loop.session.td.w, w)
+    assert loop.recorder is not None and loop.recorder.folder != first
+    loop.tick()
+    assert loop.session.fault is None
     loop.stop()

@@ -1,0 +1,58 @@
+"""Session.with_backend: a session on another arm that keeps what was learned."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from app.arms.config import load_arm_config
+from app.arms.sim import SimulatedArm
+from app.control.controller import UserInput
+from app.control.settings import ControlSettings
+from app.learning.settings import LearnerSettings
+from app.session.clock import SimClock
+from app.session.session import Session
+from app.tasks import load_task
+
+
+def _arm(clock: SimClock, task):  # type: ignore[no-untyped-def]
+    cfg = load_arm_config("bento_arm")
+    q0 = np.zeros(cfg.n_joints)
+    q0[[cfg.index(j) for j in task.joints]] = task.start_rad
+    arm = SimulatedArm(cfg, clock=clock, initial_rad=q0)
+    arm.connect()
+    return arm
+
+
+def test_the_new_session_keeps_weights_traces_and_settings_but_no_transition() -> None:
+    clock, task = SimClock(), load_task("waypoints")
+    s = Session(_arm(clock, task), task, clock, control=ControlSettings(k=0.05),
+                learner=LearnerSettings(gamma=(0.9,), alpha=0.2))
+    for _ in range(60):
+        s.step(UserInput(1.0, False))
+        clock.advance(1 / 30)
+    w, traces = s.td.w.copy(), s.features.traces.copy()  # type: ignore[union-attr]
+    new_arm = _arm(clock, task)
+    t = s.with_backend(new_arm)
+    assert t is not s and t.backend is new_arm and t.task is s.task
+    np.testing.assert_array_equal(t.td.w, w)
+    np.testing.assert_array_equal(t.features.traces, traces)  # type: ignore[arg-type]
+    assert t.control == s.control and t.learner_settings == s.learner_settings
+    assert t._prev_active is None  # no transition learned across the swap
+    assert t.step_index == 0 and t.events == []
+    t.step(UserInput(0.0, False))  # the first step only predicts: the weights are untouched
+    np.testing.assert_array_equal(t.td.w, w)
+    clock.advance(1 / 30)
+    t.step(UserInput(0.0, False))
+    assert not np.array_equal(t.td.w, w)  # from the second step it learns again
+
+
+def test_an_arm_without_the_tasks_joints_is_refused() -> None:
+    clock, task = SimClock(), load_task("waypoints")
+    s = Session(_arm(clock, task), task, clock)
+    cfg = load_arm_config("bento_arm")
+    renamed = replace(cfg, joints=tuple(replace(j, name=f"joint{i}") for i, j in enumerate(cfg.joints)))
+    with pytest.raises(ValueError, match="unknown joint"):
+        s.with_backend(SimulatedArm(renamed, clock=clock))
