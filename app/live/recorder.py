@@ -94,6 +94,19 @@ class Recorder:
     def event(self, ev: SessionEvent) -> None:
         self._put(("e", ev))
 
+    def flush(self, timeout_s: float = 5.0) -> bool:
+        """Wait until everything queued so far is written and flushed to the files
+        (True), or ``timeout_s`` passed (False). For readers that need the rows now,
+        e.g. a test or a download of a session that just ended."""
+        if not self._thread.is_alive():
+            return True
+        done = threading.Event()
+        try:
+            self._q.put(("f", done), timeout=timeout_s)
+        except queue.Full:
+            return False
+        return done.wait(timeout_s)
+
     def _put(self, item: tuple[str, Any]) -> None:
         try:
             self._q.put_nowait(item)
@@ -117,6 +130,7 @@ class Recorder:
                 except queue.Empty:
                     break
             events: list[str] = []
+            flushed: list[threading.Event] = []
             for it in batch:
                 if it is None:
                     stop = True
@@ -130,6 +144,8 @@ class Recorder:
                     line = event_line(obj)
                     events.append(line)
                     self._mcap.event(obj.t_s, line)
+                elif kind == "f":
+                    flushed.append(obj)
             if buf.tell():
                 self._steps.write(buf.getvalue())
                 self._steps.flush()
@@ -144,6 +160,8 @@ class Recorder:
                 for f in (self._steps, self._events, self._mcap_file):
                     os.fsync(f.fileno())
                 last_sync = now
+            for done in flushed:
+                done.set()
         self._mcap.finish()
         self._mcap_file.flush()
         os.fsync(self._mcap_file.fileno())

@@ -20,30 +20,47 @@ def test_get_backend(client: Any) -> None:
     assert b["joints"][:2] == ["shoulder", "elbow"]
 
 
-def test_switch_to_brachioplexus_and_back_keeps_the_learner(client: Any, loop: Any) -> None:
+def _fresh_state(backend: Any, timeout_s: float = 2.0) -> None:
+    """Wait (real time) for the emulator's next state packet: the emulator, not the loop,
+    runs in real time, and each step must read a packet that arrived since the last."""
+    n = backend.stats["rx_valid"]
+    end = time.monotonic() + timeout_s
+    while backend.stats["rx_valid"] == n:
+        assert time.monotonic() < end, "the emulator sent no state"
+        time.sleep(0.002)
+
+
+def test_switch_to_brachioplexus_and_back_keeps_the_learner(client: Any, loop: Any, step: Any) -> None:
     cfg = load_arm_config("bento_arm")
     port = free_udp_port()
+    step(30)  # learn something on the simulated arm first
     w_before = loop.call(lambda: loop.session.td.w.copy())
+    w_init = loop.call(lambda: np.tile(loop.session.task.lo_rad / 101, (2049, 1)))
+    assert not np.allclose(w_before, w_init)
     with BrachIOplexusEmulator(cfg, command_port=0, state_port=port,
                                initial_ticks=start_ticks(cfg, load_task("waypoints"))) as emu:
         r = client.put("/api/backend", json={"backend": "brachioplexus",
                                              "options": {"command_port": emu.command_port, "state_port": port}})
         assert r.status_code == 200, r.text
         assert r.json()["backend"] == "brachioplexus"
-        time.sleep(1.0)
+        np.testing.assert_array_equal(loop.call(lambda: loop.session.td.w), w_before)  # kept as it was
+        for _ in range(30):
+            _fresh_state(loop.backend)
+            step(1)
         st = client.get("/api/state").json()
-        assert st["fault"] is None
+        assert st["fault"] is None and st["step"] == 30
         # The API reports the emulated arm's angles.
         np.testing.assert_allclose(st["angles_all_rad"], emu.positions_rad(), atol=0.02)
         w_mid = loop.call(lambda: loop.session.td.w.copy())
         r = client.put("/api/backend", json={"backend": "sim"})
         assert r.status_code == 200 and r.json()["backend"] == "sim"
     # Learning continued from where it was (not reset to the initial weights).
+    assert not np.array_equal(w_mid, w_before)
     assert np.abs(w_mid - w_before).max() < np.abs(w_before).max() + 1.0
-    assert not np.allclose(w_mid, loop.call(lambda: np.tile(loop.session.task.lo_rad / 101, (2049, 1))))
+    np.testing.assert_array_equal(loop.call(lambda: loop.session.td.w), w_mid)
 
 
-def test_bad_backend_requests_change_nothing(client: Any) -> None:
+def test_bad_backend_requests_change_nothing(client: Any, step: Any) -> None:
     cases = [
         ({"backend": "teleporter"}, 422),
         ({"backend": "brachioplexus", "options": {"command_host": "192.0.2.1"}}, 422),
@@ -59,5 +76,6 @@ def test_bad_backend_requests_change_nothing(client: Any) -> None:
         assert b["backend"] == "sim", body
     # Still running on the simulated arm.
     s0 = client.get("/api/state").json()["step"]
-    time.sleep(0.2)
-    assert client.get("/api/state").json()["step"] > s0
+    step(3)
+    st = client.get("/api/state").json()
+    assert st["step"] == s0 + 3 and st["fault"] is None

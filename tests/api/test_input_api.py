@@ -3,13 +3,11 @@ arm only from the selected source; the deadman and a disconnect make it hold."""
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import pytest
 from starlette.websockets import WebSocketDisconnect
 
-RATE_HZ = 30.0
 
 
 def _select(client: Any, source: str, **extra: Any) -> None:
@@ -33,26 +31,35 @@ def _direction_with_room(client: Any, joint: str, angle: float) -> float:
     return 1.0 if hi - angle >= angle - lo else -1.0
 
 
-def _stream(ws: Any, signal: float, seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+def _stream(ws: Any, step: Any, signal: float, ticks: int) -> None:
+    """One input message per loop tick, as a client streaming at the loop rate would.
+    A ping after each message waits for the server to have handled it (in order)."""
+    for _ in range(ticks):
         ws.send_json({"signal": signal, "toggle": False})
-        time.sleep(1.0 / RATE_HZ)
+        ws.send_json({"type": "ping"})
+        assert ws.receive_json()["type"] == "pong"
+        step(1)
 
 
-def _holds(client: Any, joint: str, seconds: float = 0.3) -> bool:
+def _holds(client: Any, step: Any, joint: str, seconds: float = 0.3) -> bool:
     a1 = _angle_of(client, joint)
-    time.sleep(seconds)
+    step.seconds(seconds)
     return abs(_angle_of(client, joint) - a1) < 1e-9
 
 
-def test_post_input_from_the_selected_source_is_used(client: Any, wait_until: Any) -> None:
+def test_post_input_from_the_selected_source_is_used(client: Any, step: Any) -> None:
     _select(client, "api")
     r = client.post("/api/input", json={"signal": 0.5})
     assert r.status_code == 200 and r.json() == {"accepted": True, "input_source": "api"}
-    # The loop used it (the deadman zeroes it again after input_timeout_s).
-    wait_until(lambda: client.post("/api/input", json={"signal": 0.5}).is_success
-               and client.get("/api/state").json()["signal"] == 0.5)
+    step(1)
+    st = client.get("/api/state").json()
+    assert st["signal"] == 0.5 and st["input_age_s"] == 0.0
+    # The deadman zeroes it once it is older than input_timeout_s (0.2 s: 6 ticks at 30 Hz).
+    step(6)
+    st = client.get("/api/state").json()
+    assert st["signal"] == 0.5 and st["input_age_s"] <= 0.2
+    step(1)
+    assert client.get("/api/state").json()["signal"] == 0.0
 
 
 @pytest.mark.parametrize("selected,source", [("sim", "api"), ("api", "browser"), ("browser", "api")])
@@ -76,33 +83,36 @@ def test_invalid_input_is_refused(client: Any, text: str, field: str) -> None:
     assert any(d["loc"] == ["body", field] for d in r.json()["detail"]), r.text
 
 
-def test_websocket_input_moves_the_arm_and_the_deadman_holds_it(client: Any) -> None:
+def test_websocket_input_moves_the_arm_and_the_deadman_holds_it(client: Any, step: Any) -> None:
     _select(client, "browser")
     with client.websocket_connect("/api/ws/input") as ws:
         hello = ws.receive_json()
         assert hello["type"] == "status" and hello["accepted"] is True and hello["input_source"] == "browser"
         joint, a0 = _attended_angle(client)
         sign = _direction_with_room(client, joint, a0)
-        _stream(ws, sign, 1.0)
+        _stream(ws, step, sign, 30)
         a1 = _angle_of(client, joint)
-        # 0.2 rad/s at full signal for about a second.
-        assert sign * (a1 - a0) > 0.1, (a0, a1)
+        # 0.2 rad/s at full signal for one second.
+        assert sign * (a1 - a0) > 0.15, (a0, a1)
         # Stop sending but stay connected: after the 200 ms deadman the arm holds.
-        time.sleep(0.35)
+        step.seconds(0.25)
         assert client.get("/api/state").json()["signal"] == 0.0
-        assert _holds(client, joint)
+        assert _holds(client, step, joint)
 
 
-def test_websocket_disconnect_releases_the_input_at_once(client: Any) -> None:
+def test_websocket_disconnect_releases_the_input_at_once(client: Any, loop: Any, step: Any) -> None:
     _select(client, "browser", input_timeout_s=3.0)  # so only the release can stop the arm this soon
     with client.websocket_connect("/api/ws/input") as ws:
         ws.receive_json()
         joint, a0 = _attended_angle(client)
         sign = _direction_with_room(client, joint, a0)
-        _stream(ws, sign, 0.4)
-    time.sleep(0.15)
+        _stream(ws, step, sign, 12)
+    # Closing the client waits for the server's handler to end, which releases the input:
+    # no time has passed on the loop's clock, and the very next tick holds.
     assert sign * (_angle_of(client, joint) - a0) > 0.02
-    assert _holds(client, joint)
+    step(1)
+    assert client.get("/api/state").json()["signal"] == 0.0
+    assert _holds(client, step, joint)
 
 
 def test_websocket_answers_bad_messages_and_pings_without_closing(client: Any) -> None:

@@ -18,24 +18,22 @@ def _weights(loop: Any) -> np.ndarray:
     return loop.call(lambda: loop.session.td.w.copy())
 
 
-def _freeze(client: Any, wait_until: Any) -> None:
+def _freeze(client: Any, step: Any) -> None:
     """Arm held and learning off: weights and predictions stay put."""
     client.post("/api/task/stop")
     client.patch("/api/settings", json={"learning": False})
-    s = client.get("/api/state").json()
-    wait_until(lambda: client.get("/api/state").json()["step"] >= s["step"] + 3)
+    step(3)
 
 
-def _prediction_after_ticks(client: Any, wait_until: Any) -> list[float]:
-    s = client.get("/api/state").json()
-    wait_until(lambda: client.get("/api/state").json()["step"] >= s["step"] + 3)
+def _prediction_after_ticks(client: Any, step: Any) -> list[float]:
+    step(3)
     return client.get("/api/state").json()["prediction_rad"]
 
 
-def test_save_load_round_trip(client: Any, loop: Any, tmp_path: Path, wait_until: Any) -> None:
-    wait_until(lambda: client.get("/api/state").json()["step"] >= 15)  # learn something first
-    _freeze(client, wait_until)
-    p0, w0 = _prediction_after_ticks(client, wait_until), _weights(loop)
+def test_save_load_round_trip(client: Any, loop: Any, tmp_path: Path, step: Any) -> None:
+    step(15)  # learn something first
+    _freeze(client, step)
+    p0, w0 = _prediction_after_ticks(client, step), _weights(loop)
 
     r = client.post("/api/learner/save", json={"path": "round.npz"})
     assert r.status_code == 200, r.text
@@ -43,13 +41,13 @@ def test_save_load_round_trip(client: Any, loop: Any, tmp_path: Path, wait_until
     assert Path(r.json()["file"]) == (tmp_path / "ckpt" / "round.npz").resolve()
 
     assert client.post("/api/learner/reset").status_code == 200
-    p1 = _prediction_after_ticks(client, wait_until)
+    p1 = _prediction_after_ticks(client, step)
     assert not np.allclose(p1, p0, atol=1e-6) and not np.array_equal(_weights(loop), w0)
 
     r = client.post("/api/learner/load", json={"path": "round.npz"})
     assert r.status_code == 200, r.text
     np.testing.assert_array_equal(_weights(loop), w0)
-    np.testing.assert_allclose(_prediction_after_ticks(client, wait_until), p0, atol=1e-12)
+    np.testing.assert_allclose(_prediction_after_ticks(client, step), p0, atol=1e-12)
 
 
 def test_save_without_a_path_names_the_file(client: Any, tmp_path: Path) -> None:
@@ -64,8 +62,8 @@ def test_save_without_a_path_names_the_file(client: Any, tmp_path: Path) -> None
 
 
 def test_corrupt_checkpoint_is_refused_and_nothing_changes(client: Any, loop: Any, tmp_path: Path,
-                                                           wait_until: Any) -> None:
-    _freeze(client, wait_until)
+                                                           step: Any) -> None:
+    _freeze(client, step)
     ckpt = tmp_path / "ckpt"
     ckpt.mkdir()
     (ckpt / "bad.npz").write_bytes(b"this is not a zip file")
@@ -120,9 +118,9 @@ def test_absolute_path_inside_the_folder_is_allowed(client: Any, tmp_path: Path)
     assert r.status_code == 200 and r.json()["path"] == "abs.npz" and target.is_file()
 
 
-def test_reset_forgets_the_weights(client: Any, loop: Any, wait_until: Any) -> None:
-    wait_until(lambda: client.get("/api/state").json()["step"] >= 15)
-    _freeze(client, wait_until)
+def test_reset_forgets_the_weights(client: Any, loop: Any, step: Any) -> None:
+    step(15)
+    _freeze(client, step)
     w_learned = _weights(loop)
     assert client.post("/api/learner/reset").json() == {"reset": True}
     w = _weights(loop)

@@ -16,11 +16,13 @@ from app.live.api import create_app
 from app.live.loop import ControlLoop, LoopConfig
 
 
-def test_health(client: Any, loop: Any, wait_until: Any) -> None:
+def test_health(client: Any, loop: Any, step: Any) -> None:
     h = client.get("/api/health").json()
     assert set(h) == {"status", "step", "t_s", "fault", "viser_port", "rate_hz"}
     assert h["status"] == "ok" and h["fault"] is None and h["viser_port"] is None and h["rate_hz"] == 30.0
-    wait_until(lambda: client.get("/api/health").json()["step"] > h["step"])  # the loop runs in real time
+    step(2)
+    h2 = client.get("/api/health").json()
+    assert h2["step"] == h["step"] + 2 and h2["t_s"] == pytest.approx(h["t_s"] + 1 / 30)
 
 
 def test_health_reports_the_dashboard_port(loop: Any, tmp_path: Path) -> None:
@@ -39,9 +41,14 @@ def test_state_is_the_full_snapshot(client: Any, loop: Any) -> None:
     assert {"period_mean_ms", "lateness_p99_ms", "overruns", "step_cost_mean_ms"} <= set(s["timing"])
 
 
-def test_state_stream_sends_snapshots_with_increasing_steps(client: Any) -> None:
-    with client.websocket_connect("/api/ws/state?hz=20") as ws:
-        steps = [json.loads(ws.receive_text())["step"] for _ in range(5)]
+def test_state_stream_sends_snapshots_with_increasing_steps(client: Any, step: Any) -> None:
+    steps = []
+    with client.websocket_connect("/api/ws/state?hz=30") as ws:
+        for _ in range(5):
+            steps.append(json.loads(ws.receive_text())["step"])
+            step(2)
+    # The stream paces itself in real time, the loop moves only when stepped: each message
+    # shows the latest snapshot, so steps never go back and do move on.
     assert steps == sorted(steps) and steps[-1] > steps[0]
 
 
@@ -52,11 +59,13 @@ def test_state_stream_refuses_a_bad_rate(client: Any, hz: str) -> None:
             ws.receive_text()
 
 
-def test_history_gives_equal_length_per_step_arrays(client: Any, wait_until: Any) -> None:
-    wait_until(lambda: client.get("/api/history?seconds=1").json()["steps"] >= 10)
+def test_history_gives_equal_length_per_step_arrays(client: Any, step: Any) -> None:
+    step(10)
+    assert client.get("/api/history?seconds=1").json()["steps"] == 10
+    step(40)
     h = client.get("/api/history?seconds=1").json()
     n = h["steps"]
-    assert 10 <= n <= 31  # at most one second at 30 Hz
+    assert n == 30  # one second at 30 Hz
     assert h["joints"] == ["shoulder", "elbow"]
     for key in ("t_s", "signal", "attended", "toggle", "dpcc_engaged"):
         assert len(h[key]) == n, key
@@ -71,14 +80,14 @@ def test_history_refuses_bad_seconds(client: Any, seconds: str) -> None:
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "seconds"]
 
 
-def test_metrics(client: Any, wait_until: Any) -> None:
-    wait_until(lambda: client.get("/api/metrics").json()["recording"]["rows"] > 0)
+def test_metrics(client: Any, loop: Any, step: Any) -> None:
+    step(10)
+    assert loop.recorder.flush()
     m = client.get("/api/metrics").json()
     t = m["timing"]
-    assert t["ticks"] > 0 and t["rate_hz"] == 30.0
-    # Values, not timing: the scheduler's timing is tested on a fake clock (tests/live/test_loop.py);
-    # a few real ticks right after start-up say nothing about the rate.
-    assert t["period_mean_ms"] > 0 and t["window"] >= 1
+    # On the simulated clock the ticks are exactly on the 30 Hz grid.
+    assert t["ticks"] == 10 and t["rate_hz"] == 30.0 and t["window"] == 9
+    assert t["period_mean_ms"] == pytest.approx(1000 / 30) and t["lateness_p99_ms"] == 0.0 and t["overruns"] == 0
     assert {"lateness_p99_ms", "overruns", "step_cost_mean_ms", "step_cost_p99_ms"} <= set(t)
     assert m["circuits"]["count"] == 0
     assert set(m["circuits"]["phases"]) == {"tpc", "dpcc"}
@@ -87,27 +96,30 @@ def test_metrics(client: Any, wait_until: Any) -> None:
     assert lr["joints"] == ["shoulder", "elbow"] and len(lr["td_error_rms"]) == 2
     assert len(lr["weight_norm"]) == 2 and all(w > 0 and math.isfinite(w) for w in lr["weight_norm"])
     assert lr["settings"]["alpha"] == 0.3
-    assert m["recording"]["enabled"] and m["recording"]["dropped"] == 0
+    assert m["recording"]["enabled"] and m["recording"]["rows"] == 10 and m["recording"]["dropped"] == 0
     p = m["process"]
     assert p["rss_bytes"] > 10 * 2**20 and p["max_rss_bytes"] >= p["rss_bytes"] // 2
     assert p["cpu_time_s"] > 0 and p["threads"] >= 2 and p["uptime_s"] >= 0
 
 
-def test_fault_reset_clears_a_latched_fault(client: Any, loop: Any, wait_until: Any) -> None:
+def test_fault_reset_clears_a_latched_fault(client: Any, loop: Any, step: Any) -> None:
     loop.call(lambda: setattr(loop.session, "fault", "injected by test"))
+    step(1)
     assert client.get("/api/health").json()["fault"] == "injected by test"
+    step(3)
+    assert client.get("/api/health").json()["fault"] == "injected by test"  # latched
     r = client.post("/api/fault/reset")
     assert r.status_code == 200 and r.json() == {"fault": None}
-    wait_until(lambda: client.get("/api/state").json()["fault"] is None)
+    step(1)
+    assert client.get("/api/state").json()["fault"] is None
 
 
-def test_recording_status_and_downloads(client: Any, loop: Any, wait_until: Any) -> None:
+def test_recording_status_and_downloads(client: Any, loop: Any, step: Any) -> None:
     client.patch("/api/settings", json={"k": 0.05})  # an event for events.jsonl
-    wait_until(lambda: client.get("/api/recording").json()["rows"] >= 5)
+    step(5)
+    assert loop.recorder.flush()  # the writer thread has written what the 5 ticks queued
     rec = client.get("/api/recording").json()
-    assert rec["enabled"] and Path(rec["folder"]).is_dir() and rec["dropped"] == 0
-
-    wait_until(lambda: client.get("/api/recording/events.jsonl").text.strip(), timeout_s=5)
+    assert rec["enabled"] and Path(rec["folder"]).is_dir() and rec["rows"] == 5 and rec["dropped"] == 0
     r = client.get("/api/recording/steps.csv")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
     assert "attachment" in r.headers["content-disposition"]
@@ -115,7 +127,7 @@ def test_recording_status_and_downloads(client: Any, loop: Any, wait_until: Any)
     lines = r.text.splitlines()
     assert lines[0].startswith("step,t_s,phase,circuit,attended,signal")
     assert "shoulder_angle_rad" in lines[0]
-    assert len(lines) >= 2 and r.text.endswith("\n")  # complete lines only
+    assert len(lines) == 6 and r.text.endswith("\n")  # the header and the 5 steps, complete lines only
     assert all(len(ln.split(",")) == len(lines[0].split(",")) for ln in lines[1:])
 
     ev = client.get("/api/recording/events.jsonl")

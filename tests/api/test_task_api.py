@@ -28,14 +28,14 @@ def test_get_task_gives_layout_and_progress(client: Any) -> None:
     assert "circuit" in t["progress"] and "target" in t["progress"]
 
 
-def test_switch_task(client: Any, loop: Any, wait_until: Any) -> None:
+def test_switch_task(client: Any, loop: Any, run_until: Any) -> None:
     client.patch("/api/settings", json={"mode": "dpcc"})
     r = client.put("/api/task", json={"name": "maze"})
     assert r.status_code == 200, r.text
     assert r.json()["name"] == "maze" and r.json()["kind"] == "maze"
     assert r.json()["mode"] == "tpc"  # a new session starts with training
     assert client.get("/api/task").json()["name"] == "maze"
-    wait_until(lambda: client.get("/api/state").json()["task"]["name"] == "maze")
+    run_until(lambda: client.get("/api/state").json()["task"]["name"] == "maze")
     assert client.get("/api/tasks").json()["current"] == "maze"
     assert client.get("/api/settings").json()["k"] == pytest.approx(0.1)  # the paper's maze gain
 
@@ -55,18 +55,19 @@ def test_malformed_task_body_is_refused(client: Any, body: dict[str, Any]) -> No
     assert client.get("/api/task").json()["name"] == "waypoints"
 
 
-def test_stop_and_start(client: Any, wait_until: Any) -> None:
+def test_stop_and_start(client: Any, step: Any, run_until: Any) -> None:
     r = client.post("/api/task/stop")
     assert r.status_code == 200 and r.json() == {"running": False}
-    wait_until(lambda: client.get("/api/state").json()["running"] is False)
+    run_until(lambda: client.get("/api/state").json()["running"] is False)
     # Stopped: the simulated user's input is ignored, the arm holds.
     s1 = client.get("/api/state").json()
-    wait_until(lambda: client.get("/api/state").json()["step"] >= s1["step"] + 5)
+    step(5)
     s2 = client.get("/api/state").json()
+    assert s2["step"] == s1["step"] + 5
     assert s2["angles_rad"] == pytest.approx(s1["angles_rad"], abs=1e-9) and s2["signal"] == 0.0
     assert client.get("/api/task").json()["running"] is False
     assert client.post("/api/task/start").json() == {"running": True}
-    wait_until(lambda: client.get("/api/state").json()["running"] is True)
+    run_until(lambda: client.get("/api/state").json()["running"] is True)
 
 
 def test_circuits_and_reset(client: Any, loop: Any) -> None:
