@@ -39,7 +39,7 @@ import numpy as np
 from app.arms.base import ArmBackend, BackendError, make_backend
 from app.arms.config import ArmConfig, load_arm_config
 from app.control.controller import UserInput
-from app.control.settings import ControlSettings, paper_k
+from app.control.settings import ControlSettings, Mode, paper_k
 from app.core.clock import Clock, RealClock
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.settings import LearnerSettings
@@ -118,7 +118,7 @@ class ControlLoop:
     def _make_emg(config: LoopConfig) -> Any:
         return open_emg(config)
 
-    def _start_mode(self) -> str:
+    def _start_mode(self) -> Mode:
         """DPCC from the start when asked to switch after 0 circuits, else TPC training."""
         return "dpcc" if self.config.auto_dpcc_after == 0 else "tpc"
 

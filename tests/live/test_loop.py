@@ -28,19 +28,16 @@ def _run_ticks(loop: ControlLoop, clock: FakeClock, n: int, extra_late: dict[int
     ``extra_late[i]``: tick ``i`` (1-based) takes this long to run.
     """
     starts: list[float] = []
-    orig_tick = loop.tick
+    stop = threading.Event()
 
-    def tick(hold: bool = False):  # type: ignore[no-untyped-def]
+    def tick(hold: bool) -> None:
         starts.append(clock.t)
         if len(starts) >= n:
-            loop._stop.set()
-        rec = orig_tick(hold)
+            stop.set()
+        loop.tick(hold)
         clock.t += extra_late.get(len(starts), 0.0)  # this tick ran long
-        return rec
 
-    loop.tick = tick  # type: ignore[method-assign]
-    loop._stop.clear()
-    loop._run()
+    loop.scheduler.run(tick, stop)
     return starts
 
 
