@@ -32,10 +32,9 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
     from app.control.settings import CONTROL_FIELDS
     from app.learning.settings import LEARNER_FIELDS
 
-    k, gamma, rate = CONTROL_FIELDS["k"].cli(), LEARNER_FIELDS["gamma"].cli(), CONTROL_FIELDS["rate_hz"].cli()
-    p.add_argument("--k", default=None, **{**k, "help": k["help"] + " (default: the paper's, 0.1 maze / 0.025 waypoints)"})
-    p.add_argument("--gamma", default=0.95, **{**gamma, "help": gamma["help"] + " (default 0.95 = 20 steps ahead)"})
-    p.add_argument("--rate-hz", default=30.0, **{**rate, "help": rate["help"] + " (default 30)"})
+    p.add_argument("--k", default=None, **CONTROL_FIELDS["k"].cli("the paper's, 0.1 maze / 0.025 waypoints"))
+    p.add_argument("--gamma", default=0.95, **LEARNER_FIELDS["gamma"].cli("0.95 = 20 steps ahead"))
+    p.add_argument("--rate-hz", default=30.0, **CONTROL_FIELDS["rate_hz"].cli("30"))
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 

@@ -116,14 +116,16 @@ class FieldSpec:
             kw["lt" if self.hi_open else "le"] = self.hi
         return kw
 
-    def cli(self) -> dict[str, Any]:
-        """Keyword arguments for ``argparse.add_argument``: type, choices and help with the range.
+    def cli(self, default: str | None = None) -> dict[str, Any]:
+        """Keyword arguments for ``argparse.add_argument``: type, choices and help with the
+        range (and ``default``, a note on the default, at the end of the help).
 
         The value is checked where the CLI builds its settings (the dataclass, through
         :meth:`check`), so the message is the same everywhere."""
+        note = "" if default is None else f" (default: {default})"
         if self.choices is not None:
-            return {"choices": list(self.choices), "help": self.doc}
-        return {"type": self.type, "help": f"{self.doc}, in {self.range_text()}"}
+            return {"choices": list(self.choices), "help": self.doc + note}
+        return {"type": self.type, "help": f"{self.doc}, in {self.range_text()}{note}"}
 
     def widget_range(self) -> tuple[float, float, float]:
         """``(min, max, step)`` for a dashboard slider or number box: the bounds, an open

@@ -30,6 +30,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
+from contextlib import suppress
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -45,7 +46,12 @@ from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.settings import LearnerSettings
 from app.live.commands import CommandQueue
 from app.live.emg_calibration import EmgCalibration, open_emg
-from app.live.input_arbiter import INPUT_FIELDS, INPUT_SOURCES, InputArbiter, InputSource
+from app.live.input_arbiter import (
+    INPUT_FIELDS,
+    INPUT_SOURCES,
+    InputArbiter,
+    InputSource,
+)
 from app.live.loop_config import LoopConfig
 from app.live.publisher import Snapshot, SnapshotPublisher
 from app.live.recorder import Recorder
@@ -338,19 +344,13 @@ class ControlLoop:
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
-        try:
+        with suppress(Exception):  # shutting down: each step is tried whatever the others did
             self.backend.hold()
-        except Exception:
-            pass
         if checkpoint and self.config.checkpoint_path is not None:
-            try:
+            with suppress(Exception):
                 self.save_checkpoint()
-            except Exception:
-                pass
-        try:
+        with suppress(Exception):
             self.backend.disconnect()
-        except Exception:
-            pass
         if self.recorder is not None:
             self.recorder.close()
         if self.emg is not None:
@@ -380,10 +380,8 @@ class ControlLoop:
         new = make_backend(backend, arm_cfg, clock=self.clock, **opts)  # bad names/options: nothing touched
         for j in self.session.joints:
             arm_cfg.index(j)  # the new arm must have the task's joints
-        try:
+        with suppress(Exception):
             old_backend.hold()
-        except Exception:
-            pass
         old_backend.disconnect()
         try:
             self.backend, self.arm_config = new, arm_cfg

@@ -55,8 +55,7 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     from app.control.settings import CONTROL_FIELDS  # ranges and choices: the settings' field tables
     from app.live.input_arbiter import INPUT_FIELDS
 
-    rate = CONTROL_FIELDS["rate_hz"].cli()
-    parser.add_argument("--rate-hz", default=30.0, **{**rate, "help": rate["help"] + " (default 30)"})
+    parser.add_argument("--rate-hz", default=30.0, **CONTROL_FIELDS["rate_hz"].cli("30"))
     parser.add_argument("--input-source", default="sim", choices=INPUT_FIELDS["input_source"].choices,
                         help="who drives the arm at start (default sim: the simulated user)")
     parser.add_argument("--emg-calibration", type=Path, default=None,
