@@ -17,7 +17,9 @@ from app.cli import main
 from app.control.settings import CONTROL_FIELDS, ControlSettings
 from app.core.fields import FieldSpec, fmt_number
 from app.learning.settings import LEARNER_FIELDS, LearnerSettings
+from app.live.emg_calibration import EMG_CALIBRATION_FIELDS, EmgCalibration
 from app.live.input_arbiter import INPUT_FIELDS, InputArbiter
+from app.live.schemas import EmgCalibrate
 from app.live.settings import SETTINGS_FIELDS, SettingsUpdate
 
 ALL = list(SETTINGS_FIELDS)
@@ -225,3 +227,26 @@ def test_range_text_and_messages_read_as_before() -> None:
         LearnerSettings(lambda_=1.5)
     with pytest.raises(ValueError, match=r"^input_source must be one of \['sim', 'browser', 'api', 'emg'\]"):
         InputArbiter("keyboard", 0.2)
+
+
+@pytest.mark.parametrize("spec", list(EMG_CALIBRATION_FIELDS), ids=lambda s: s.name)
+def test_emg_calibration_request_and_routine_agree(spec: FieldSpec) -> None:
+    emg = SimpleNamespace(source=SimpleNamespace(pull=lambda: []))
+    base = {"phase": "rest", "seconds": 3.0}
+    for v in _probes(spec):
+        if v is None:
+            continue
+        expected = spec.contains(v)
+        body = {**base, spec.name: v}
+        try:
+            EmgCalibration(emg).start(body["phase"], body["seconds"], now_s=0.0)
+            routine = True
+        except ValueError as e:
+            assert str(e).startswith(spec.name), e
+            routine = False
+        try:
+            EmgCalibrate.model_validate(body)
+            api = True
+        except ValidationError:
+            api = False
+        assert routine == api == expected, (spec.name, v)

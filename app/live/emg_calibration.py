@@ -20,18 +20,25 @@ never mutated, so other threads may read it.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
+
+from app.core.fields import FieldSpec, FieldTable
 
 if TYPE_CHECKING:
     from app.live.loop_config import LoopConfig
 
-__all__ = ["EmgCalibration", "PHASES", "open_emg"]
+__all__ = ["EmgCalibration", "EmgPhase", "PHASES", "EMG_CALIBRATION_FIELDS", "open_emg"]
 
-PHASES: tuple[str, ...] = ("rest", "contraction")
-SECONDS_RANGE: tuple[float, float] = (0.5, 30.0)
-"""How long one phase may record (s)."""
+EmgPhase = Literal["rest", "contraction"]
+PHASES: tuple[str, ...] = get_args(EmgPhase)
+
+EMG_CALIBRATION_FIELDS = FieldTable((
+    FieldSpec("phase", str, choices=PHASES, doc="rest (relaxed), then contraction (each site at maximum in turn)"),
+    FieldSpec("seconds", float, lo=0.5, hi=30.0, doc="how long the phase records (s)"),
+))
+"""What one calibration request may ask for (used by the routine and the API schema)."""
 
 
 class EmgCalibration:
@@ -53,11 +60,8 @@ class EmgCalibration:
 
     def start(self, phase: str, seconds: float, now_s: float) -> None:
         """Record ``seconds`` of EMG for ``phase`` from now (ValueError for a bad phase or duration)."""
-        if phase not in PHASES:
-            raise ValueError(f"phase must be 'rest' or 'contraction', got {phase!r}")
-        lo, hi = SECONDS_RANGE
-        if not lo <= seconds <= hi:
-            raise ValueError(f"seconds must be in [{lo:g}, {hi:g}], got {seconds!r}")
+        EMG_CALIBRATION_FIELDS.check("phase", phase)  # ValueError naming the field
+        EMG_CALIBRATION_FIELDS.check("seconds", seconds)
         self.emg.source.pull()  # start from fresh samples
         self._current = {"phase": phase, "until": now_s + seconds, "chunks": []}
         self.state = {"recording": phase, "done": sorted(self._recorded)}

@@ -12,6 +12,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.live.emg_calibration import EMG_CALIBRATION_FIELDS, EmgPhase
+
 __all__ = [
     "ExternalSource", "HealthRead", "InputUpdate", "InputMessage", "InputRead", "TaskUpdate", "TaskRead",
     "TaskListRead", "RunningRead", "CircuitsRead", "CheckpointSave", "CheckpointLoad", "CheckpointRead",
@@ -206,5 +208,5 @@ class EmgCalibrate(BaseModel):
 
     model_config = _STRICT
 
-    phase: Literal["rest", "contraction"]
-    seconds: float = Field(3.0, ge=0.5, le=30.0)
+    phase: EmgPhase = Field(description=EMG_CALIBRATION_FIELDS["phase"].pydantic()["description"])
+    seconds: float = Field(3.0, **EMG_CALIBRATION_FIELDS["seconds"].pydantic())
