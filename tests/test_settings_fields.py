@@ -250,3 +250,15 @@ def test_emg_calibration_request_and_routine_agree(spec: FieldSpec) -> None:
         except ValidationError:
             api = False
         assert routine == api == expected, (spec.name, v)
+
+
+def test_the_sources_a_client_speaks_for_are_input_sources() -> None:
+    from typing import get_args
+
+    from app.live.input_arbiter import EXTERNAL_SOURCES, INPUT_SOURCES
+    from app.live.schemas import InputUpdate
+
+    assert set(EXTERNAL_SOURCES) == {"browser", "api"} and set(EXTERNAL_SOURCES) < set(INPUT_SOURCES)
+    schema = InputUpdate.model_json_schema()["properties"]["source"]
+    assert tuple(schema["enum"]) == EXTERNAL_SOURCES
+    assert get_args(InputUpdate.model_fields["source"].annotation) == EXTERNAL_SOURCES

@@ -24,10 +24,14 @@ from typing import Any, Literal, get_args
 from app.control.controller import UserInput
 from app.core.fields import FieldSpec, FieldTable
 
-__all__ = ["InputSource", "INPUT_SOURCES", "INPUT_FIELDS", "InputArbiter"]
+__all__ = ["InputSource", "ExternalSource", "INPUT_SOURCES", "EXTERNAL_SOURCES", "INPUT_FIELDS", "InputArbiter"]
 
-InputSource = Literal["sim", "browser", "api", "emg"]
+ExternalSource = Literal["browser", "api"]
+"""Sources whose input is posted by a client (the input page, an HTTP/WebSocket client)."""
+InputSource = Literal["sim", ExternalSource, "emg"]
+"""Every source: the simulated user, the external ones, EMG."""
 INPUT_SOURCES: tuple[str, ...] = get_args(InputSource)
+EXTERNAL_SOURCES: tuple[str, ...] = get_args(ExternalSource)
 
 INPUT_FIELDS = FieldTable((
     FieldSpec("input_source", str, choices=INPUT_SOURCES,

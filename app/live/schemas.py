@@ -13,6 +13,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.live.emg_calibration import EMG_CALIBRATION_FIELDS, EmgPhase
+from app.live.input_arbiter import ExternalSource
 
 __all__ = [
     "ExternalSource", "HealthRead", "InputUpdate", "InputMessage", "InputRead", "TaskUpdate", "TaskRead",
@@ -20,8 +21,6 @@ __all__ = [
     "FaultRead", "RecordingRead", "HistoryRead", "MetricsRead", "ProcessRead", "LearnerStatsRead",
 ]
 
-ExternalSource = Literal["api", "browser"]
-"""Input sources a client can speak for (``"sim"`` is the built-in simulated user)."""
 
 _STRICT = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False)
 
@@ -203,10 +202,14 @@ class BackendRead(BaseModel):
     fault: str | None
 
 
+def _emg_field(name: str, *default: Any) -> Any:
+    return Field(*default, **EMG_CALIBRATION_FIELDS[name].pydantic())
+
+
 class EmgCalibrate(BaseModel):
     """Record one phase of the EMG calibration."""
 
     model_config = _STRICT
 
-    phase: EmgPhase = Field(description=EMG_CALIBRATION_FIELDS["phase"].pydantic()["description"])
-    seconds: float = Field(3.0, **EMG_CALIBRATION_FIELDS["seconds"].pydantic())
+    phase: EmgPhase = _emg_field("phase")
+    seconds: float = _emg_field("seconds", 3.0)
