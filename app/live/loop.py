@@ -87,19 +87,21 @@ class ControlLoop:
     ) -> None:
         config = config if config is not None else LoopConfig()
         self.inputs = InputArbiter(config.input_source, config.input_timeout_s)  # ValueError first
+        if config.input_source == "emg" and config.emg_calibration is None:
+            raise ValueError("input_source 'emg' needs an EMG calibration (emg_calibration)")
         self.config = config
         self.clock = clock if clock is not None else RealClock()
+        task = load_task(config.task)
+        # Settings are checked before any device is touched: a bad value leaves nothing open.
+        control = ControlSettings(mode=self._start_mode(), rate_hz=config.rate_hz, k=self._default_k(task))
         self.arm_config: ArmConfig = load_arm_config(config.arm)
         self.backend = backend if backend is not None else make_backend(
             config.backend, self.arm_config, clock=self.clock,
             **_backend_options(config.backend, config.backend_options))
-        task = load_task(config.task)
         self._place_sim_arm(task)
         self.backend.connect()
         self.emg = self._make_emg(config) if config.emg_calibration is not None else None
         self._emg_cal = None if self.emg is None else EmgCalibration(self.emg, config.emg_calibration)
-        if config.input_source == "emg" and self.emg is None:
-            raise ValueError("input_source 'emg' needs an EMG calibration (emg_calibration)")
         self.auto_dpcc_after = config.auto_dpcc_after
         self.running = True
         self.commands = CommandQueue()
@@ -112,8 +114,7 @@ class ControlLoop:
         self._last_checkpoint_t = 0.0
         self.recorder: Recorder | None = None
         self._session_count = 0
-        self._build_session(task, ControlSettings(mode=self._start_mode(), rate_hz=config.rate_hz,
-                                                  k=self._default_k(task)), LearnerSettings())
+        self._build_session(task, control, LearnerSettings())
         self._publish(None)
 
     # -- construction ---------------------------------------------------------------
