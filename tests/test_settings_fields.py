@@ -136,8 +136,10 @@ def test_cli_options_take_type_choices_and_range_from_the_fields() -> None:
 
 @pytest.mark.parametrize("argv, spec", [
     (["experiment", "--k"], CONTROL_FIELDS["k"]), (["experiment", "--gamma"], LEARNER_FIELDS["gamma"]),
-    (["experiment", "--rate-hz"], CONTROL_FIELDS["rate_hz"]), (["replay", "nothing", "--gamma"], LEARNER_FIELDS["gamma"]),
-    (["replay", "nothing", "--lambda"], LEARNER_FIELDS["lambda_"]), (["replay", "nothing", "--alpha"], LEARNER_FIELDS["alpha"]),
+    (["experiment", "--rate-hz"], CONTROL_FIELDS["rate_hz"]),
+    (["replay", "nothing", "--gamma"], LEARNER_FIELDS["gamma"]),
+    (["replay", "nothing", "--lambda"], LEARNER_FIELDS["lambda_"]),
+    (["replay", "nothing", "--alpha"], LEARNER_FIELDS["alpha"]),
 ])
 def test_cli_refuses_values_outside_the_range_with_the_fields_message(
         argv: list[str], spec: FieldSpec, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

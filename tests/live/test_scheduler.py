@@ -27,7 +27,7 @@ def test_next_deadline_stays_on_the_grid_and_skips_missed_ones(now: float, expec
 
 def test_next_deadline_does_not_drift_over_many_ticks() -> None:
     last = 0.0
-    for i in range(1, 10001):
+    for _ in range(10000):
         last, missed = next_deadline(last, DT, last)  # ticks that take no time
         assert missed == 0
     assert last == pytest.approx(10000 * DT, rel=1e-12)
