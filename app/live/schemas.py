@@ -12,14 +12,15 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.live.emg_calibration import EMG_CALIBRATION_FIELDS, EmgPhase
+from app.live.input_arbiter import ExternalSource
+
 __all__ = [
     "ExternalSource", "HealthRead", "InputUpdate", "InputMessage", "InputRead", "TaskUpdate", "TaskRead",
     "TaskListRead", "RunningRead", "CircuitsRead", "CheckpointSave", "CheckpointLoad", "CheckpointRead",
     "FaultRead", "RecordingRead", "HistoryRead", "MetricsRead", "ProcessRead", "LearnerStatsRead",
 ]
 
-ExternalSource = Literal["api", "browser"]
-"""Input sources a client can speak for (``"sim"`` is the built-in simulated user)."""
 
 _STRICT = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False)
 
@@ -201,10 +202,14 @@ class BackendRead(BaseModel):
     fault: str | None
 
 
+def _emg_field(name: str, *default: Any) -> Any:
+    return Field(*default, **EMG_CALIBRATION_FIELDS[name].pydantic())
+
+
 class EmgCalibrate(BaseModel):
     """Record one phase of the EMG calibration."""
 
     model_config = _STRICT
 
-    phase: Literal["rest", "contraction"]
-    seconds: float = Field(3.0, ge=0.5, le=30.0)
+    phase: EmgPhase = _emg_field("phase")
+    seconds: float = _emg_field("seconds", 3.0)
