@@ -18,18 +18,17 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
+from app.resources import arm_models_dir
+
 __all__ = ["ARM_MODELS_DIR", "ArmConfig", "JointConfig", "load_arm_config", "arm_dir"]
 
-ARM_MODELS_DIR = Path(
-    os.environ.get("DPCC_ARM_MODELS", Path(__file__).resolve().parents[2] / "arm_models")
-)
+ARM_MODELS_DIR = arm_models_dir()
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Arm models (URDF) and fast forward kinematics of their tool frame.
 
-The URDFs live in the repository's top-level ``arm_models/<arm>/<arm>.urdf``.
+The URDFs live in ``arm_models/<arm>/<arm>.urdf`` (located by :mod:`app.resources`).
 :func:`load_urdf` loads one with yourdfpy (cached per file), and :class:`Kinematics`
 computes the position of the ``tip`` frame in the base frame for given angles of a
 chosen subset of the actuated joints, vectorised over many configurations with plain
@@ -9,7 +9,6 @@ numpy (the result agrees with yourdfpy's ``update_cfg`` + ``get_transform``).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from functools import lru_cache, partial
 from pathlib import Path
@@ -17,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
+from app.resources import arm_models_dir
+
 __all__ = ["ARM_MODELS_DIR", "DEFAULT_ARM", "Kinematics", "load_urdf", "urdf_path"]
 
 #: Folder holding one sub-folder per arm model; ``DPCC_ARM_MODELS`` overrides it.
-ARM_MODELS_DIR: Path = Path(
-    os.environ.get("DPCC_ARM_MODELS") or Path(__file__).resolve().parents[2] / "arm_models"
-).resolve()
+ARM_MODELS_DIR: Path = arm_models_dir()
 
 #: The arm used when none is named.
 DEFAULT_ARM = "bento_arm"

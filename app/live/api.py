@@ -29,7 +29,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
-import app as _app_pkg
+from app import resources
 from app.live.loop import ControlLoop
 from app.live.routers import ROUTERS
 from app.live.routers.deps import ApiOptions, jsonable
@@ -38,7 +38,7 @@ from app.live.settings import SettingsError
 
 __all__ = ["create_app", "DEFAULT_STATIC_DIR", "DEFAULT_CHECKPOINT_DIR", "MAX_BODY_BYTES"]
 
-DEFAULT_STATIC_DIR = Path(_app_pkg.__file__).resolve().parents[1] / "static"
+DEFAULT_STATIC_DIR = resources.static_dir()
 DEFAULT_CHECKPOINT_DIR = Path("runs/checkpoints")
 MAX_BODY_BYTES = 64 * 1024
 
@@ -79,7 +79,7 @@ def create_app(
     Args:
         loop: the control loop (started and stopped by the caller).
         viser_port: the dashboard's port, reported by ``/api/health``.
-        static_dir: the browser input page (default: the repository's ``static/``);
+        static_dir: the browser input page (default: ``static/``, see :mod:`app.resources`);
             mounted at ``/static`` if it exists.
         checkpoint_dir: learner save/load paths must lie inside it (default
             ``runs/checkpoints``).
