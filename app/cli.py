@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 __all__ = ["main"]
 
 
-def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "experiment",
         help="run the paper's protocol headless (TPC training, then DPCC) on a simulated arm and user",
@@ -31,7 +30,7 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
-def _serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def _serve_parser(sub: argparse._SubParsersAction) -> None:
     from app.live.serve import add_serve_arguments
 
     p = sub.add_parser("serve", help="the live system: control loop, HTTP API and viser dashboard",
@@ -39,7 +38,7 @@ def _serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
     add_serve_arguments(p)
 
 
-def _replay_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def _replay_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="re-run a recorded session's angles through the learner offline and plot it")
     p.add_argument("session", type=Path, help="a session folder (runs/sessions/...) or its session.mcap / steps.csv")
     p.add_argument("--task", default=None, help="the session's task layout: reproduce the live feature range exactly")
@@ -90,7 +89,7 @@ def _run_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_table(summary: dict) -> None:  # type: ignore[type-arg]
+def _print_table(summary: dict) -> None:
     def f(x: float | None, nd: int = 2) -> str:
         return "-" if x is None else f"{x:.{nd}f}"
 
@@ -126,7 +125,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
 
         load_task(cfg.task)
         # Validate once, as the runner will build them (k=None: the paper's k, always valid).
-        ControlSettings(rate_hz=cfg.rate_hz, **({} if cfg.k is None else {"k": cfg.k}))
+        ControlSettings(rate_hz=cfg.rate_hz) if cfg.k is None else ControlSettings(rate_hz=cfg.rate_hz, k=cfg.k)
         LearnerSettings(gamma=(cfg.gamma,))
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -11,7 +11,8 @@ hardware limits because they are the last line.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Callable, NamedTuple
+from typing import NamedTuple
+from collections.abc import Callable
 
 import numpy as np
 
@@ -69,7 +70,7 @@ class ArmBackend(ABC):
     def disconnect(self) -> None:
         """Stop the arm and close the connection (idempotent)."""
 
-    def __enter__(self) -> "ArmBackend":
+    def __enter__(self) -> ArmBackend:
         self.connect()
         return self
 

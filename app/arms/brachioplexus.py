@@ -106,7 +106,7 @@ class BrachIOplexusArm(ArmBackend):
         deadline = time.monotonic() + self.connect_timeout_s
         while not np.isfinite(self._heard).all():
             if time.monotonic() > deadline:
-                missing = [sid for sid, t in zip(self.ids, self._heard) if not np.isfinite(t)]
+                missing = [sid for sid, t in zip(self.ids, self._heard, strict=True) if not np.isfinite(t)]
                 self._close()
                 raise BackendError(
                     f"brachIOplexus: no state for servo(s) {missing} on {self.bind_host}:{self.state_port} "
@@ -145,7 +145,7 @@ class BrachIOplexusArm(ArmBackend):
         while not self._stop.is_set():
             try:
                 data = sock.recv(2048)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return

@@ -277,7 +277,7 @@ class DynamixelArm(ArmBackend):
 
     def _transmit(self, cmd: ServoCommand) -> None:
         items = ((i, int(g).to_bytes(2, "little") + int(v).to_bytes(2, "little"))
-                 for i, g, v in zip(self.ids, cmd.goal_ticks, cmd.speed_units))
+                 for i, g, v in zip(self.ids, cmd.goal_ticks, cmd.speed_units, strict=True))
         self._tx(sync_write_packet(MX_ADDR["goal_position"], 4, items))
         self.last_command = cmd
 

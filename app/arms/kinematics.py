@@ -10,7 +10,7 @@ numpy (the result agrees with yourdfpy's ``update_cfg`` + ``get_transform``).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import lru_cache, partial
+from functools import partial, cache
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +32,7 @@ def urdf_path(arm: str = DEFAULT_ARM) -> Path:
     return ARM_MODELS_DIR / arm / f"{arm}.urdf"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load_urdf_file(path: Path) -> yourdfpy.URDF:
     return yourdfpy.URDF.load(
         str(path),

@@ -118,7 +118,7 @@ def encode_command(goal_ticks: Sequence[int], speeds: Sequence[int]) -> bytes:
     if len(goal_ticks) != len(speeds):
         raise ValueError("one goal and one speed per joint")
     try:
-        body = b"".join(_COMMAND.pack(int(g), int(v)) for g, v in zip(goal_ticks, speeds))
+        body = b"".join(_COMMAND.pack(int(g), int(v)) for g, v in zip(goal_ticks, speeds, strict=True))
     except struct.error as e:
         raise ValueError(f"command value out of range: {e}") from None
     return _frame(body)

@@ -43,7 +43,7 @@ class SafetyFilter:
         # Per-joint constants as plain floats: with a handful of joints a Python loop
         # costs a fraction of a dozen numpy calls, and the arithmetic is the same.
         self._limits = list(zip(np.asarray(self.lo_rad, dtype=np.float64).tolist(),
-                                np.asarray(self.hi_rad, dtype=np.float64).tolist(), cap.tolist()))
+                                np.asarray(self.hi_rad, dtype=np.float64).tolist(), cap.tolist(), strict=True))
         self._n = len(self._limits)
 
     def apply(self, velocity_rad_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
@@ -57,7 +57,7 @@ class SafetyFilter:
         inv_dt = 1.0 / self.dt_s
         out = []
         changed = False
-        for vi, qi, (lo, hi, cap) in zip(v.tolist(), q.tolist(), self._limits):
+        for vi, qi, (lo, hi, cap) in zip(v.tolist(), q.tolist(), self._limits, strict=True):
             # NaN/inf in a command or in a position (without a trustworthy position no
             # motion is safe either): hold everything.
             if not (math.isfinite(vi) and math.isfinite(qi)):

@@ -71,7 +71,7 @@ class ControlSettings:
     def dt_s(self) -> float:
         return 1.0 / self.rate_hz
 
-    def replace(self, **changes: Any) -> "ControlSettings":
+    def replace(self, **changes: Any) -> ControlSettings:
         """A validated copy with ``changes``; unknown names raise ValueError."""
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)

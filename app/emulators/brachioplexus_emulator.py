@@ -90,7 +90,7 @@ class BrachIOplexusEmulator:
         self._t = time.monotonic()
 
     # -- control --------------------------------------------------------------------
-    def start(self) -> "BrachIOplexusEmulator":
+    def start(self) -> BrachIOplexusEmulator:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind((self.command_host, self.command_port))
         self.command_port = sock.getsockname()[1]
@@ -110,7 +110,7 @@ class BrachIOplexusEmulator:
             self._sock.close()
             self._sock = None
 
-    def __enter__(self) -> "BrachIOplexusEmulator":
+    def __enter__(self) -> BrachIOplexusEmulator:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -162,7 +162,7 @@ class BrachIOplexusEmulator:
             sock.settimeout(max(1e-4, next_state - now))
             try:
                 data = sock.recv(2048)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return
@@ -186,7 +186,7 @@ class BrachIOplexusEmulator:
             self.stats["zero_speed_commands"] += 1
         with self.lock:
             self._advance(now)
-            for j, (g, v) in zip(self.config.joints, entries):
+            for j, (g, v) in zip(self.config.joints, entries, strict=True):
                 if self.servos[j.servo_id].write(30, g.to_bytes(2, "little") + v.to_bytes(2, "little")):
                     self.stats["refused_by_servo"] += 1
 

@@ -86,7 +86,7 @@ class DynamixelBusEmulator:
         self._t = time.monotonic()
 
     # -- control ----------------------------------------------------------------------
-    def start(self) -> "DynamixelBusEmulator":
+    def start(self) -> DynamixelBusEmulator:
         master, slave = os.openpty()
         tty.setraw(slave)  # no echo, no line editing: bytes pass as they are
         self._master, self._slave = master, slave
@@ -107,7 +107,7 @@ class DynamixelBusEmulator:
                 os.close(fd)
         self._master = self._slave = None
 
-    def __enter__(self) -> "DynamixelBusEmulator":
+    def __enter__(self) -> DynamixelBusEmulator:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -225,6 +225,8 @@ class DynamixelBusEmulator:
 
     def _broadcast(self, f: Frame) -> None:
         p = f.params
+        s: MxServo | None
+        data: bytes | None
         if f.code == WRITE and len(p) >= 2:
             for s in self.servos.values():
                 s.write(p[0], p[1:])

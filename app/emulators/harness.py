@@ -25,10 +25,10 @@ __all__ = ["BackendRecorder", "commanded_path", "path_error", "start_ticks"]
 def start_ticks(config: ArmConfig, task: Task) -> dict[int, int]:
     """Servo id -> tick of the task's start pose (other joints at their zero tick)."""
     q = np.zeros(config.n_joints)
-    for name, v in zip(task.joints, task.start_rad):
+    for name, v in zip(task.joints, task.start_rad, strict=True):
         q[config.index(name)] = v
     ticks = np.rint(config.rad_to_ticks(q)).astype(int)
-    return {j.servo_id: int(t) for j, t in zip(config.joints, ticks)}
+    return {j.servo_id: int(t) for j, t in zip(config.joints, ticks, strict=True)}
 
 
 class BackendRecorder:
@@ -45,8 +45,8 @@ class BackendRecorder:
             self.reads.append((clock(), r.angles_rad.copy()))
             return r
 
-        def logged_send(v: np.ndarray) -> np.ndarray:
-            sent = send(v)
+        def logged_send(velocity_rad_s: np.ndarray) -> np.ndarray:
+            sent = send(velocity_rad_s)
             self.sends.append((clock(), np.array(sent, dtype=np.float64)))
             return sent
 

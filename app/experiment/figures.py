@@ -28,7 +28,7 @@ def _mask(t: np.ndarray, c: CircuitResult) -> np.ndarray:
     return (t >= c.t_start_s) & (t <= c.t_end_s)
 
 
-def _draw_task(ax, result: ExperimentResult) -> None:  # type: ignore[no-untyped-def]
+def _draw_task(ax, result: ExperimentResult) -> None:
     task = result.task
     lo, hi = task.lo_rad, task.hi_rad
     ax.add_patch(_rect(lo, hi))
@@ -48,7 +48,7 @@ def _draw_task(ax, result: ExperimentResult) -> None:  # type: ignore[no-untyped
             ax.plot([b[0]], [b[1]], "s", color=colour, markersize=9, label=f"{name} barrier")
 
 
-def _rect(lo: np.ndarray, hi: np.ndarray):  # type: ignore[no-untyped-def]
+def _rect(lo: np.ndarray, hi: np.ndarray):
     import matplotlib.patches as mp
 
     return mp.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, edgecolor="green", lw=1)
@@ -106,7 +106,7 @@ def make_figures(result: ExperimentResult, cols: dict[str, np.ndarray], out_dir:
         # Split the DPCC path into runs of constant attended joint.
         starts = [idx[0]] + [i for i in idx[1:] if att[i] != att[i - 1]]
         ends = starts[1:] + [idx[-1] + 1]
-        for s, e in zip(starts, ends):
+        for s, e in zip(starts, ends, strict=True):
             seg = slice(s, min(e + 1, idx[-1] + 1))
             if att[s] == j0:
                 ax.plot(a0[seg], a1[seg], color="magenta", ls="--", lw=1.8, label=f"DPCC, user drives {j0}" if first else None)

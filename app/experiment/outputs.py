@@ -96,12 +96,12 @@ def _write_columns_csv(path: Path, cols: dict[str, np.ndarray]) -> None:
             w = csv.writer(f)
             w.writerow(names)
             w.writerows(zip(*[[_fmt(v) for v in cols[n].tolist()] if cols[n].dtype.kind == "f"
-                              else cols[n].tolist() for n in names]))
+                              else cols[n].tolist() for n in names], strict=True))
         return
     fmt = ",".join("%.6g" if cols[n].dtype.kind == "f" else "%s" for n in names) + "\r\n"
     with path.open("w", newline="") as f:
         f.write(",".join(names) + "\r\n")
-        f.writelines([fmt % row for row in zip(*[cols[n].tolist() for n in names])])
+        f.writelines([fmt % row for row in zip(*[cols[n].tolist() for n in names], strict=True)])
 
 
 def write_outputs(result: ExperimentResult, out_dir: Path, summary: dict[str, Any], *,
@@ -112,7 +112,6 @@ def write_outputs(result: ExperimentResult, out_dir: Path, summary: dict[str, An
     paths: dict[str, Path] = {}
 
     p = out_dir / "steps.csv"
-    names = list(cols)
     _write_columns_csv(p, cols)
     paths["steps"] = p
 

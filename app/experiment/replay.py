@@ -137,7 +137,7 @@ def export(path: Path, out: Path, fmt: str = "csv") -> Path:
         with out.open("w", newline="") as f:
             w = csv.writer(f)
             w.writerow(names)
-            w.writerows(zip(*[cols[n].tolist() for n in names]))
+            w.writerows(zip(*[cols[n].tolist() for n in names], strict=True))
         return out
     if fmt == "parquet":
         try:

@@ -9,7 +9,8 @@ The mode switches at the circuit boundary. Everything runs through
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -156,7 +157,10 @@ def _phase_stats(cs: list[CircuitResult]) -> dict[str, Any]:
     tog = np.array([c.toggles for c in cs], dtype=np.float64)
     tim = np.array([c.time_s for c in cs], dtype=np.float64)
     con = np.array([c.contacts for c in cs], dtype=np.float64)
-    std = (lambda x: float(x.std(ddof=1)) if x.size > 1 else 0.0)
+
+    def std(x: np.ndarray) -> float:
+        return float(x.std(ddof=1)) if x.size > 1 else 0.0
+
     return {
         "circuits": len(cs),
         "toggles": {"mean": float(tog.mean()), "std": std(tog), "min": int(tog.min())},

@@ -62,7 +62,7 @@ class EmgCalibration:
         object.__setattr__(self, "s_max", tuple(float(x) for x in self.s_max))
         if len(self.s_min) != len(self.s_max) or not self.s_min:
             raise ValueError("s_min and s_max need one value per channel")
-        for c, (lo, hi) in enumerate(zip(self.s_min, self.s_max)):
+        for c, (lo, hi) in enumerate(zip(self.s_min, self.s_max, strict=True)):
             if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
                 raise ValueError(f"channel {c}: need 0 <= s_min < s_max, got {lo}, {hi}")
 
@@ -74,7 +74,7 @@ class EmgCalibration:
         Path(path).write_text(json.dumps(asdict(self), indent=2) + "\n")
 
     @classmethod
-    def load(cls, path: str | Path) -> "EmgCalibration":
+    def load(cls, path: str | Path) -> EmgCalibration:
         d = json.loads(Path(path).read_text())
         return cls(tuple(d["s_min"]), tuple(d["s_max"]))
 
@@ -191,7 +191,7 @@ class EmgDecoder:
         self.toggles = 0
         self._armed = True
         self._last_toggle = -np.inf
-        self._onset = [None, None]  # co-contraction: onset time of sites A and B
+        self._onset: list[float | None] = [None, None]  # co-contraction: onset time of sites A and B
         self._suppress = False
 
     def push(self, samples: np.ndarray) -> None:

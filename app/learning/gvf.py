@@ -193,7 +193,13 @@ class TrueOnlineTD:
 
         Returns:
             The predictions ``P_{t+1} = w_{t+1}^T phi_{t+1}``, shape ``(n_gvfs,)``.
+
+        Raises:
+            ValueError: ``cumulant`` is not one value per GVF (numpy would broadcast a
+                single value to all of them); nothing is changed.
         """
+        if cumulant.shape != (self.n_gvfs,):
+            raise ValueError(f"cumulant of shape {cumulant.shape} for {self.n_gvfs} GVFs")
         if not assume_unique:
             active = np.unique(active)
             active_next = np.unique(active_next)
@@ -249,7 +255,7 @@ class TrueOnlineTD:
         v_olds = None if self.v_old is None else self.v_old.tolist()
         alpha = self.alpha
         col_w, col_e, v_nexts, deltas, new_acc, new_scale = [], [], [], [], [], []
-        for j, (c, gam, gl) in enumerate(zip(cumulant.tolist(), self._gamma_f, self._gl_f)):
+        for j, (c, gam, gl) in enumerate(zip(cumulant.tolist(), self._gamma_f, self._gl_f, strict=True)):
             a = acc[j]
             v = s[j] + a * s[g + j]  # w_t^T phi_t
             v_next = sn[j] + a * sn[g + j]  # w_t^T phi_{t+1}

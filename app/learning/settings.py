@@ -52,7 +52,7 @@ class LearnerSettings:
             raise ValueError(f"gamma has {len(self.gamma)} values for {n} GVFs")
         return self.gamma
 
-    def replace(self, **changes: Any) -> "LearnerSettings":
+    def replace(self, **changes: Any) -> LearnerSettings:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:

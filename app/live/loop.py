@@ -26,19 +26,23 @@ from collections import deque
 from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import TYPE_CHECKING, Any, Literal
+from collections.abc import Callable
 
 import numpy as np
 
 from app.arms.base import ArmBackend, make_backend
 from app.arms.config import ArmConfig, load_arm_config
 from app.control.controller import UserInput
-from app.control.settings import ControlSettings
+from app.control.settings import ControlSettings, Mode
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.settings import LearnerSettings
 from app.session.clock import Clock, RealClock
 from app.session.session import Session, SessionEvent, StepRecord
 from app.tasks import Task, load_task
+
+if TYPE_CHECKING:
+    from app.live.recorder import Recorder
 
 __all__ = ["ControlLoop", "LoopConfig", "Snapshot", "LoopTiming", "InputSource", "INPUT_SOURCES"]
 
@@ -236,7 +240,7 @@ class ControlLoop:
         self._late_run = 0
         self._last_tick_t: float | None = None
         self._last_checkpoint_t = 0.0
-        self.recorder = None
+        self.recorder: Recorder | None = None
         self._session_count = 0
         self._build_session(task, ControlSettings(mode=self._start_mode(), rate_hz=config.rate_hz,
                                                   k=self._default_k(task)), LearnerSettings())
@@ -313,7 +317,7 @@ class ControlLoop:
         s = self.session
         s.events.append(SessionEvent("settings", now, s.step_index, "emg calibration", dict(state)))
 
-    def _start_mode(self) -> str:
+    def _start_mode(self) -> Mode:
         """DPCC from the start when asked to switch after 0 circuits, else TPC training."""
         return "dpcc" if self.config.auto_dpcc_after == 0 else "tpc"
 
@@ -323,7 +327,7 @@ class ControlLoop:
 
         if isinstance(self.backend, SimulatedArm):
             q = self.backend.angles_rad.copy()
-            for j, v in zip(task.joints, task.start_rad):
+            for j, v in zip(task.joints, task.start_rad, strict=True):
                 q[self.arm_config.index(j)] = v
             self.backend.angles_rad = q
 
@@ -471,12 +475,12 @@ class ControlLoop:
         rec = s.step(inp)
         if hold and rec.fault is None:
             s.hold()
-        if len(s.task.circuits) != n_before and self.auto_dpcc_after is not None:
-            if len(s.task.circuits) >= self.auto_dpcc_after and s.control.mode == "tpc":
-                s.set_control(s.control.replace(mode="dpcc"))
-                s.events.append(SessionEvent("settings", now, rec.step, "auto: mode=dpcc",
-                                             {"mode": "dpcc", "after_circuits": self.auto_dpcc_after}))
-                self.auto_dpcc_after = None
+        if (len(s.task.circuits) != n_before and self.auto_dpcc_after is not None
+                and len(s.task.circuits) >= self.auto_dpcc_after and s.control.mode == "tpc"):
+            s.set_control(s.control.replace(mode="dpcc"))
+            s.events.append(SessionEvent("settings", now, rec.step, "auto: mode=dpcc",
+                                         {"mode": "dpcc", "after_circuits": self.auto_dpcc_after}))
+            self.auto_dpcc_after = None
         with self._hist_lock:
             self._history.push(rec)
         if self.recorder is not None:
@@ -653,7 +657,7 @@ class ControlLoop:
             raise BackendError(f"{backend}: {e}") from None
         s = self.session
         learner = s.td.state_dict()
-        traces, prev = s.features.traces, s._prev_active
+        traces = s.features.traces
         self._build_session(s.task, s.control, s.learner_settings)
         self.session.td.load_state_dict(learner)
         self.session.features.traces, self.session._prev_active = traces, None

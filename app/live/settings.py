@@ -13,8 +13,6 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from app.control.settings import ControlSettings
-from app.learning.settings import LearnerSettings
 from app.live.loop import INPUT_SOURCES, ControlLoop
 
 __all__ = ["SettingsUpdate", "SettingsRead", "apply_settings", "read_settings", "SettingsError"]

@@ -33,7 +33,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
-from typing import Any, Iterable
+from typing import Any
+from collections.abc import Iterable
 
 from app.live.security import SecurityConfig, allowed_hosts_for, check_connection
 
@@ -155,7 +156,7 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
             running = asyncio.get_running_loop()
         except RuntimeError:
             running = None
-        if running is event_loop:
+        if running is not None and running is event_loop:
             event_loop.create_task(sweep())
         else:
             asyncio.run_coroutine_threadsafe(sweep(), event_loop).result(timeout=15.0)

@@ -30,7 +30,7 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used with this session (corrupt or incompatible)."""
 
 
-def _meta(session: "Session") -> dict[str, Any]:
+def _meta(session: Session) -> dict[str, Any]:
     cfg = session.features.config
     return {
         "format": FORMAT_VERSION,
@@ -45,13 +45,13 @@ def _meta(session: "Session") -> dict[str, Any]:
     }
 
 
-def save_checkpoint(session: "Session", path: str | Path) -> Path:
+def save_checkpoint(session: Session, path: str | Path) -> Path:
     """Write the session's learner to ``path`` atomically; return the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = session.td.state_dict()
     traces = session.features.traces
-    arrays = {
+    arrays: dict[str, np.ndarray] = {
         **{f"td_{k}": v for k, v in state.items()},
         "feature_traces": np.full(len(session.joints), np.nan) if traces is None else traces,
         "prev_active": np.array([], dtype=np.int64) if session._prev_active is None else session._prev_active,
@@ -60,7 +60,7 @@ def save_checkpoint(session: "Session", path: str | Path) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
+            np.savez(f, **arrays)  # type: ignore[arg-type]  # mypy matches **arrays against allow_pickle
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -75,7 +75,7 @@ def save_checkpoint(session: "Session", path: str | Path) -> Path:
     return path
 
 
-def load_checkpoint(session: "Session", path: str | Path) -> dict[str, Any]:
+def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
     """Restore a checkpoint into ``session``; CheckpointError (nothing changed) if unusable."""
     path = Path(path)
     try:

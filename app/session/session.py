@@ -207,7 +207,7 @@ class Session:
         # One test for NaN/inf and for readings well outside the limits (NaN fails
         # both sides); on plain floats, as there are only a handful of joints.
         if len(q_list) != len(self._lo_sane) or not all(
-                lo <= x <= hi for x, lo, hi in zip(q_list, self._lo_sane, self._hi_sane)):
+                lo <= x <= hi for x, lo, hi in zip(q_list, self._lo_sane, self._hi_sane, strict=True)):
             if len(q_list) != len(self._lo_sane):
                 reason = f"reading of {len(q_list)} joints, expected {len(self._lo_sane)}"
             elif not np.isfinite(q_all).all():

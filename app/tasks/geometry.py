@@ -44,7 +44,7 @@ class Polyline:
         """:meth:`project` for one 2-D point in plain floats (the per-step hot path)."""
         best_d2 = float("inf")
         best_s = 0.0
-        for (ax, ay), (dx, dy), L, c in zip(self._a2, self._d2, self._len2, self._cum2):
+        for (ax, ay), (dx, dy), L, c in zip(self._a2, self._d2, self._len2, self._cum2, strict=True):
             t = ((x - ax) * dx + (y - ay) * dy) / (L * L)
             t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
             ex = x - (ax + t * dx)
@@ -67,7 +67,7 @@ class DistanceField:
     def __init__(self, line: Polyline, lo: np.ndarray, hi: np.ndarray, resolution: float = 0.002) -> None:
         self.lo = np.asarray(lo, dtype=np.float64)[:2]
         self.res = float(resolution)
-        self.shape = tuple(int(np.ceil((h - l) / self.res)) + 1 for l, h in zip(self.lo, np.asarray(hi)[:2]))
+        self.shape = tuple(int(np.ceil((h - lo_) / self.res)) + 1 for lo_, h in zip(self.lo, np.asarray(hi)[:2], strict=True))
         gx = self.lo[0] + self.res * np.arange(self.shape[0])
         gy = self.lo[1] + self.res * np.arange(self.shape[1])
         X, Y = np.meshgrid(gx, gy, indexing="ij")

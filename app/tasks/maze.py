@@ -120,7 +120,7 @@ class MazeTask(Task):
     def layout(self) -> dict[str, Any]:
         return {
             "kind": self.kind, "name": self.name, "joints": list(self.joints),
-            "joint_range": {j: [float(a), float(b)] for j, a, b in zip(self.joints, self.lo_rad, self.hi_rad)},
+            "joint_range": {j: [float(a), float(b)] for j, a, b in zip(self.joints, self.lo_rad, self.hi_rad, strict=True)},
             "centerline": self.centerline.points.tolist(), "half_width_rad": self.half_width_rad,
             "barrier_tolerance_rad": self.barrier_tolerance_rad, "hold_s": self.hold_s,
             "barriers": {k: v.tolist() for k, v in self.barriers.items()},

@@ -98,7 +98,7 @@ class WaypointTask(Task):
     def layout(self) -> dict[str, Any]:
         return {
             "kind": self.kind, "name": self.name, "joints": list(self.joints),
-            "joint_range": {j: [float(a), float(b)] for j, a, b in zip(self.joints, self.lo_rad, self.hi_rad)},
+            "joint_range": {j: [float(a), float(b)] for j, a, b in zip(self.joints, self.lo_rad, self.hi_rad, strict=True)},
             "waypoints": {k: v.tolist() for k, v in self.waypoints.items()},
             "legs": [{"to": leg.to, "order": list(leg.order)} for leg in self.legs],
             "start": self.start, "tolerance_rad": self.tolerance_rad, "hold_s": self.hold_s,

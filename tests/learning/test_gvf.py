@@ -398,3 +398,18 @@ def test_gamma_for_horizon() -> None:
     for bad in (0.5, 0, float("nan")):
         with pytest.raises(ValueError):
             gamma_for_horizon(bad)
+
+
+@pytest.mark.parametrize("n_gvfs", [2, 6])  # the plain-float path for a few GVFs, the array path for many
+@pytest.mark.parametrize("extra", [-1, 1, "one"])
+def test_wrong_length_cumulant_raises_and_changes_nothing(n_gvfs: int, extra: int | str) -> None:
+    td = TrueOnlineTD(8, n_gvfs, alpha=0.1, lam=0.9, gamma=np.linspace(0.5, 0.9, n_gvfs))
+    td.update(np.array([0, 3]), np.ones(n_gvfs), np.array([1, 3]))
+    before = {k: v.copy() for k, v in td.state_dict().items()}
+    # A single value would broadcast to every GVF; one too few used to be cut off silently.
+    bad = np.ones(1) if extra == "one" else np.ones(n_gvfs + int(extra))
+    with pytest.raises(ValueError, match="cumulant"):
+        td.update(np.array([1, 3]), bad, np.array([2, 3]))
+    after = td.state_dict()
+    for k, v in before.items():
+        assert_array_equal(after[k], v, err_msg=k)

@@ -190,7 +190,7 @@ class Controls:
             return f"EMG calibration failed: {st['error']}"
         if st.get("calibration"):
             c = st["calibration"]
-            pairs = ", ".join(f"{lo:.3g}-{hi:.3g}" for lo, hi in zip(c["s_min"], c["s_max"]))
+            pairs = ", ".join(f"{lo:.3g}-{hi:.3g}" for lo, hi in zip(c["s_min"], c["s_max"], strict=True))
             return f"EMG calibrated (Smin-Smax per channel): {pairs}"
         done = ", ".join(st.get("done", [])) or "nothing"
         return f"EMG calibration: recorded {done}"

@@ -65,7 +65,7 @@ def resample_polyline(points: np.ndarray, step: float) -> np.ndarray:
     """
     p = np.asarray(points, dtype=np.float64)
     out = [p[:1]]
-    for a, b in zip(p[:-1], p[1:]):
+    for a, b in zip(p[:-1], p[1:], strict=True):
         k = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
         t = np.linspace(0.0, 1.0, k + 1)[1:, None]
         out.append(a + t * (b - a))

@@ -142,12 +142,15 @@ def legend_html(items: Sequence[tuple[str, str, str]]) -> str:
 # -- the joint-space view (Fig. 3a) --------------------------------------------------------
 
 
-def _points(color: str, size: float, *, fill: str | None = None, width: float = 1.5) -> dict[str, Any]:
+def _points(color: str, size: float, *, fill: str | None = None, width: float = 1.5) -> uplot.Series_Points:
     return {"show": True, "size": size, "width": width, "stroke": color, "fill": fill or color}
 
 
-def _line(label: str, color: str, width: float, **extra: Any) -> uplot.Series:
-    return uplot.Series(label=label, stroke=color, width=width, points={"show": False}, **extra)
+def _line(label: str, color: str, width: float, *, dash: tuple[float, ...] | None = None) -> uplot.Series:
+    series = uplot.Series(label=label, stroke=color, width=width, points={"show": False})
+    if dash is not None:
+        series["dash"] = dash
+    return series
 
 
 def _scatter(label: str, color: str, size: float, *, fill: str | None = None, width: float = 1.5) -> uplot.Series:
@@ -356,8 +359,8 @@ class TraceCharts:
                  *, window_s: float = 20.0, order: float = 0.0) -> None:
         self.joints = tuple(joints)
         self.window_s = float(window_s)
-        x_scale = {"time": False, "range": (-self.window_s, 0.0)}
-        x_axis = {"label": "time (s)", "size": 34}
+        x_scale: uplot.Scale = {"time": False, "range": (-self.window_s, 0.0)}
+        x_axis: uplot.Axis = {"label": "time (s)", "size": 34}
         self.joint_plots = []
         for i, j in enumerate(self.joints):
             lo, hi = (float(v) for v in joint_range[j])

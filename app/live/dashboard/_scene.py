@@ -72,7 +72,7 @@ class _UrdfPoser:
         if not self.fast:
             log.warning("ViserUrdf layout not as expected: posing the arm with update_cfg (slower)")
         self._moving: list[tuple[Any, int, float, float, np.ndarray, np.ndarray]] = []
-        for joint, frame in zip(joints, frames or ()):
+        for joint, frame in zip(joints, frames or (), strict=True) if self.fast else ():
             if joint.type not in ("revolute", "continuous"):
                 continue  # fixed frames keep their pose; prismatic joints: none on our arms
             source, mult, off = joint.name, 1.0, 0.0
@@ -176,7 +176,7 @@ class ArmScene:
             centres = np.array([self._layout["waypoints"][n] for n in names], dtype=np.float64)
             inside = within_tolerance(q, centres, float(self._layout["tolerance_rad"]))
             target = task.get("target")
-            for name, ok in zip(names, inside):
+            for name, ok in zip(names, inside, strict=True):
                 color = _GREEN if ok else (_ORANGE if name == target else _RED)
                 if self._wp_state.get(name) != color:
                     self._wp_state[name] = color
@@ -185,9 +185,9 @@ class ArmScene:
             touching = bool(task.get("touching", False))
             if touching != self._touching:
                 self._touching = touching
-                color = np.array(_CONTACT if touching else _WALL, dtype=np.uint8)
+                rgb = np.array(_CONTACT if touching else _WALL, dtype=np.uint8)
                 for h, _ in self._walls:
-                    h.colors = np.broadcast_to(color, h.points.shape).copy()
+                    h.colors = np.broadcast_to(rgb, h.points.shape).copy()
 
     def set_trail(self, history_angles_rad: np.ndarray, cfg: np.ndarray) -> None:
         """The tip's path over the given recent angles ``(T, n_task)``, fading into the past."""
@@ -236,7 +236,7 @@ class ArmScene:
                 self._task_nodes += [label, h]
         else:
             for name, wall in zip(("left", "right"), corridor_walls(np.asarray(layout["centerline"]),
-                                                                   float(layout["half_width_rad"]))):
+                                                                   float(layout["half_width_rad"])), strict=True):
                 h = s.add_line_segments(f"/task/wall_{name}", np.zeros((1, 2, 3)), _WALL, thickness=0.004)
                 self._walls.append((h, resample_polyline(wall, 0.005)))
                 self._task_nodes.append(h)
@@ -253,7 +253,7 @@ class ArmScene:
         if lay["kind"] == "waypoints":
             names = list(lay["waypoints"])
             pts = self.tip_points(np.array([lay["waypoints"][n] for n in names]), cfg)
-            for name, p in zip(names, pts):
+            for name, p in zip(names, pts, strict=True):
                 self._wp_handles[name].position = tuple(p)
         else:
             color = np.array(_CONTACT if self._touching else _WALL, dtype=np.uint8)
@@ -263,7 +263,7 @@ class ArmScene:
                 h.colors = np.broadcast_to(color, h.points.shape).copy()
             b = lay["barriers"]
             pts = self.tip_points(np.array([b["start"], b["turn"]]), cfg)
-            for h, p in zip(self._barriers, pts):
+            for h, p in zip(self._barriers, pts, strict=True):
                 h.position = tuple(p)
 
     def remove(self) -> None:

@@ -69,7 +69,7 @@ def status_html(snap: Snapshot, *, dashboard_cost_ms: float | None = None) -> st
     age = "" if snap.input_age_s is None else f" · last input {snap.input_age_s * 1e3:.0f} ms ago"
     tm = snap.timing
     cost = "" if dashboard_cost_ms is None else f" · dashboard {dashboard_cost_ms:.2f} ms/update"
-    rms = ", ".join(f"{j} {v:.4f}" for j, v in zip(snap.task_joints, snap.td_error_rms))
+    rms = ", ".join(f"{j} {v:.4f}" for j, v in zip(snap.task_joints, snap.td_error_rms, strict=True))
     learning = "on" if snap.learner.get("learning", True) else '<b style="color:#e03131">off</b>'
     gam = snap.learner.get("gamma", [])
     gamma = ", ".join(f"{g:.3f}" for g in gam) if len(set(gam)) > 1 else (f"{gam[0]:.3f}" if gam else "-")

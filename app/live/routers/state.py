@@ -23,7 +23,7 @@ def state_dict(loop: ControlLoop) -> dict[str, Any]:
     return jsonable(loop.snapshot.to_dict())
 
 
-_encoded: "weakref.WeakKeyDictionary[ControlLoop, tuple[Snapshot, bytes]]" = weakref.WeakKeyDictionary()
+_encoded: weakref.WeakKeyDictionary[ControlLoop, tuple[Snapshot, bytes]] = weakref.WeakKeyDictionary()
 
 
 def state_json(loop: ControlLoop) -> bytes:
