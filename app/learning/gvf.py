@@ -34,7 +34,8 @@ Implementation notes (numpy only, no I/O):
   gamma lambda = 0.9025) it is *folded*: ``W += acc E``, ``E *= scale``,
   ``acc = 0``, ``scale = 1`` (a few dense passes, amortised) and trace entries
   below ``1e-30`` are zeroed, so traces never decay into subnormal floats
-  (which made a 32-GVF decay 17x slower in ``shared/notes/measured.md``).
+  (measured: decaying a 32 x 2049 trace whose entries had become subnormal took
+  702 us instead of 42 us, 17x slower).
   Bounding the scale keeps ``W`` and ``E`` within ~1e3 of ``w`` and ``e``:
   rounding stays near 1e-13 of the weights.
 * With a few GVFs (the paper's two) numpy's per-call cost dominates the

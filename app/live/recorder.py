@@ -4,8 +4,10 @@ Per session folder:
 
 * ``session.mcap``: the log of record. MCAP (what rosbag2 uses), written with
   chunking off and no compression, flushed every batch, so a process killed
-  mid-write loses at most what was not yet flushed (``shared/notes/measured.md``:
-  1 MiB chunks lost everything on SIGKILL, chunking off lost nothing). Channel
+  mid-write loses at most what was not yet flushed (measured with this writer,
+  flushing after every message and killed by SIGKILL after 3,001 acknowledged
+  rows: with its default 1 MiB compressed chunks 0 rows were recoverable, with
+  4 KiB chunks 3,000, with chunking off all 3,001). Channel
   ``/steps`` carries one JSON message per control step; ``/events`` carries
   settings changes, toggles, task events and faults. It opens in Foxglove and
   the ``mcap`` CLI (``mcap doctor``, ``mcap recover``).
