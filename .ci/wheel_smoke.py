@@ -12,7 +12,7 @@ Steps (each fails the run with the command's output):
    the dashboard are served, then SIGTERM (must exit 0 and close its recording), then
    ``dpcc replay`` and ``dpcc export`` of the session it recorded.
 
-Usage: ``python3 .ci/wheel_smoke.py`` (about 45 s, most of it installing the
+Usage: ``python3 .ci/wheel_smoke.py`` (about 60 s on a quiet 2-core VM, most of it installing the
 dependencies into the new venv; pip's cache makes a second run faster).
 """
 
@@ -32,7 +32,7 @@ import zipfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-HEALTH_TIMEOUT_S = 90.0
+HEALTH_TIMEOUT_S = 120.0  # serve answers in ~2.5 s on a quiet VM, ~20 s on a loaded one
 STOP_TIMEOUT_S = 30.0
 
 
@@ -123,7 +123,9 @@ def main() -> int:
         venv = tmp / "venv"
         run([sys.executable, "-m", "venv", str(venv)], cwd=tmp)
         py, dpcc = venv / "bin" / "python", venv / "bin" / "dpcc"
-        run([str(py), "-m", "pip", "install", "-q", str(wheel)], cwd=tmp)
+        # --no-compile: byte-compiling every dependency costs ~10 s of CPU; what runs compiles on import.
+        run([str(py), "-m", "pip", "install", "-q", "--no-compile", "--disable-pip-version-check", str(wheel)],
+            cwd=tmp)
 
         work = tmp / "work"
         work.mkdir()
