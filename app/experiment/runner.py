@@ -9,7 +9,8 @@ The mode switches at the circuit boundary. Everything runs through
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 

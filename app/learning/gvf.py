@@ -34,7 +34,8 @@ Implementation notes (numpy only, no I/O):
   gamma lambda = 0.9025) it is *folded*: ``W += acc E``, ``E *= scale``,
   ``acc = 0``, ``scale = 1`` (a few dense passes, amortised) and trace entries
   below ``1e-30`` are zeroed, so traces never decay into subnormal floats
-  (which made a 32-GVF decay 17x slower in ``shared/notes/measured.md``).
+  (measured: decaying a 32 x 2049 trace whose entries had become subnormal took
+  702 us instead of 42 us, 17x slower).
   Bounding the scale keeps ``W`` and ``E`` within ~1e3 of ``w`` and ``e``:
   rounding stays near 1e-13 of the weights.
 * With a few GVFs (the paper's two) numpy's per-call cost dominates the
@@ -193,7 +194,13 @@ class TrueOnlineTD:
 
         Returns:
             The predictions ``P_{t+1} = w_{t+1}^T phi_{t+1}``, shape ``(n_gvfs,)``.
+
+        Raises:
+            ValueError: ``cumulant`` is not one value per GVF (numpy would broadcast a
+                single value to all of them); nothing is changed.
         """
+        if cumulant.shape != (self.n_gvfs,):
+            raise ValueError(f"cumulant of shape {cumulant.shape} for {self.n_gvfs} GVFs")
         if not assume_unique:
             active = np.unique(active)
             active_next = np.unique(active_next)
@@ -249,7 +256,7 @@ class TrueOnlineTD:
         v_olds = None if self.v_old is None else self.v_old.tolist()
         alpha = self.alpha
         col_w, col_e, v_nexts, deltas, new_acc, new_scale = [], [], [], [], [], []
-        for j, (c, gam, gl) in enumerate(zip(cumulant.tolist(), self._gamma_f, self._gl_f)):
+        for j, (c, gam, gl) in enumerate(zip(cumulant.tolist(), self._gamma_f, self._gl_f, strict=True)):
             a = acc[j]
             v = s[j] + a * s[g + j]  # w_t^T phi_t
             v_next = sn[j] + a * sn[g + j]  # w_t^T phi_{t+1}

@@ -170,7 +170,7 @@ class Session:
     def clear_fault(self) -> None:
         self.fault = None
 
-    def with_backend(self, backend: ArmBackend) -> "Session":
+    def with_backend(self, backend: ArmBackend) -> Session:
         """A session on another (connected) backend that keeps what was learned.
 
         The new session has this one's task, settings, learner weights and feature
@@ -222,7 +222,7 @@ class Session:
         # One test for NaN/inf and for readings well outside the limits (NaN fails
         # both sides); on plain floats, as there are only a handful of joints.
         if len(q_list) != len(self._lo_sane) or not all(
-                lo <= x <= hi for x, lo, hi in zip(q_list, self._lo_sane, self._hi_sane)):
+                lo <= x <= hi for x, lo, hi in zip(q_list, self._lo_sane, self._hi_sane, strict=True)):
             if len(q_list) != len(self._lo_sane):
                 reason = f"reading of {len(q_list)} joints, expected {len(self._lo_sane)}"
             elif not np.isfinite(q_all).all():
