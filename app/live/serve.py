@@ -1,10 +1,18 @@
 """``python -m app serve``: the control loop, the HTTP API and the viser dashboard in one process.
 
-Start-up order: both ports are checked first (a taken port is an error, never a
-silent move to another port), then the loop starts, then the dashboard, then
-uvicorn in the main thread. Ctrl-C or SIGTERM stops uvicorn, then the
-dashboard, then the loop (which holds the arm, checkpoints and closes the
-recording).
+Start-up order: the ports and the host are validated (``validate_network_args``:
+a bad one is one line on stderr and exit 2, before anything starts), both ports
+are checked (a taken port is an error, never a silent move to another port),
+then the loop starts, then the dashboard, then uvicorn in the main thread.
+
+Every part is watched by :class:`app.live.supervisor.Supervisor`: the control
+loop's thread, the arm backend's reader thread (real arms), the recorder, the
+viser server and the dashboard's update thread, uvicorn. If one fails at
+start-up or dies later, the whole service stops: one line on stderr naming the
+part, the loop holds the arm, checkpoints and closes the recording, and the
+process exits with status 1 within 2 s. SIGINT or SIGTERM stop it (status 0)
+within 10 s whatever it is doing; a second signal stops it at once. Past those
+deadlines the supervisor holds the arm itself and ends the process.
 
 Access (see :mod:`app.live.security`): both servers bind 127.0.0.1 by default
 and then need no token. Any other ``--host`` needs an access token
@@ -14,66 +22,36 @@ stored with mode 0600 and printed once if there is none); every request except
 The Host header is checked against the bound host, the loopback names and
 ``--allowed-host``; the dashboard gets the same checks through
 :func:`app.live.viser_guard.harden_viser`, which also disables viser's public
-share tunnel.
+share tunnel. Behind a reverse proxy: docs/deployment.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import socket
 import sys
-from pathlib import Path
+import threading
+import time
 from typing import Any
 
-__all__ = ["add_serve_arguments", "run_serve", "PortInUse"]
+from app.live.serve_options import (
+    add_serve_arguments,
+    checkpoint_path,
+    loop_config,
+    validate_network_args,
+)
+from app.live.supervisor import Supervisor, emergency_hold, watch_dashboard, watch_loop
+
+__all__ = ["PortInUse", "add_serve_arguments", "run_serve", "validate_network_args"]
+
+log = logging.getLogger(__name__)
+
+DASHBOARD_START_TIMEOUT_S = 30.0
+"""viser's start-up waits for its server thread without a timeout; serve waits this long at most."""
 
 # Imports here stay light: the CLI builds this parser even for `experiment`.
-
-
-def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="interface for the API and the dashboard (default 127.0.0.1). Any other address "
-                             "requires an access token (--token, DPCC_TOKEN or --token-file; generated if none)")
-    parser.add_argument("--token", default=None,
-                        help="access token (at least 16 characters) required by every request except "
-                             "/api/health; default: $DPCC_TOKEN; on loopback without it no token is required. "
-                             "Prefer DPCC_TOKEN: a command line is visible to other users in ps")
-    parser.add_argument("--token-file", type=Path, default=Path("runs/token"),
-                        help="off loopback without --token/DPCC_TOKEN: the token is read from this file if it "
-                             "is private (mode 0600), else generated and written there (default runs/token)")
-    parser.add_argument("--allowed-host", action="append", default=[], metavar="NAME[:PORT]",
-                        help="also accept this Host header (a name clients use to reach the server; repeatable). "
-                             "Always accepted: the bound host, localhost, 127.0.0.1, [::1]")
-    parser.add_argument("--api-port", type=int, default=8000, help="HTTP API and input page port (default 8000)")
-    parser.add_argument("--viser-port", type=int, default=8080, help="viser dashboard port (default 8080)")
-    parser.add_argument("--backend", default="sim", help="arm backend: sim (default), brachioplexus, dynamixel")
-    parser.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE",
-                        help="backend option, repeatable (e.g. port=/dev/ttyUSB0, state_port=30007; see docs/hardware.md)")
-    parser.add_argument("--arm", default="bento_arm", help="arm model under arm_models/ (default bento_arm)")
-    parser.add_argument("--task", default="waypoints", help="built-in layout name or PATH to a layout JSON")
-    parser.add_argument("--rate-hz", type=float, default=30.0, help="control rate (default 30)")
-    parser.add_argument("--input-source", default="sim", choices=["sim", "browser", "api", "emg"],
-                        help="who drives the arm at start (default sim: the simulated user)")
-    parser.add_argument("--emg-calibration", type=Path, default=None,
-                        help="EMG calibration file (python -m app.inputs.emg); enables the emg input source")
-    parser.add_argument("--emg-stream", default=None, help="LSL stream name (default: the first stream of type EMG)")
-    parser.add_argument("--emg-toggle", choices=["site", "cocontraction"], default="site",
-                        help="toggle by a third EMG site (default) or by co-contraction of the two sites")
-    parser.add_argument("--train-circuits", type=int, default=5,
-                        help="switch from TPC to DPCC after this many circuits (0: start in DPCC; -1: never)")
-    parser.add_argument("--record-dir", default="runs/sessions",
-                        help='session recordings go here (default runs/sessions; "none" disables recording)')
-    parser.add_argument("--checkpoint", type=Path, default=Path("runs/checkpoints/latest.npz"),
-                        help="learner checkpoint, saved atomically every minute and at exit ('none': never)")
-    parser.add_argument("--resume", action="store_true",
-                        help="start from --checkpoint (a corrupt or incompatible one is refused and left in place)")
-    parser.add_argument("--checkpoint-every-s", type=float, default=60.0,
-                        help="save the learner to --checkpoint this often (default 60 s)")
-    parser.add_argument("--checkpoint-dir", type=Path, default=Path("runs/checkpoints"),
-                        help="folder the API may save learner checkpoints to and load them from")
-    parser.add_argument("--no-dashboard", action="store_true", help="serve the API only (no viser dashboard)")
-    parser.add_argument("--seed", type=int, default=0)
 
 
 class PortInUse(RuntimeError):
@@ -102,66 +80,34 @@ def _error(message: str) -> int:
     return 2
 
 
-def _backend_options(items: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings to backend options (ints, floats and true/false converted)."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--backend-option wants KEY=VALUE, got {item!r}")
-        value: Any = raw
-        if raw.lower() in ("true", "false"):
-            value = raw.lower() == "true"
-        else:
-            for conv in (int, float):
-                try:
-                    value = conv(raw)
-                    break
-                except ValueError:
-                    pass
-        out[key.replace("-", "_")] = value
-    return out
-
-
-def _checkpoint_path(args: argparse.Namespace) -> Path | None:
-    return None if args.checkpoint is None or str(args.checkpoint).lower() == "none" else Path(args.checkpoint)
-
-
-def _loop_config(args: argparse.Namespace) -> Any:
-    from app.live.loop import LoopConfig
-
-    record = None if str(args.record_dir).lower() == "none" else Path(args.record_dir)
-    n = args.train_circuits
-    return LoopConfig(
-        arm=args.arm, backend=args.backend, backend_options=_backend_options(args.backend_option),
-        emg_calibration=args.emg_calibration, emg_stream=args.emg_stream, emg_toggle=args.emg_toggle,
-        task=args.task, rate_hz=args.rate_hz, input_source=args.input_source,
-        auto_dpcc_after=None if n < 0 else n, record_dir=record, checkpoint_path=_checkpoint_path(args),
-        checkpoint_every_s=args.checkpoint_every_s, seed=args.seed,
-    )
-
-
 def run_serve(args: argparse.Namespace) -> int:
-    stop_requested: list[int] = []
+    """Run the service until a signal or a failure; the exit status (0 stopped, 1 failed, 2 refused)."""
+    problem = validate_network_args(args)
+    if problem:
+        return _error(problem)
+    supervisor = Supervisor()
 
     def on_signal(sig: int, frame: object) -> None:
-        # Before and after uvicorn runs (uvicorn has its own handlers meanwhile, and
-        # re-raises the signal it caught once it has shut down).
-        stop_requested.append(sig)
+        # uvicorn's own handlers are kept out (see _Uvicorn): this one stays in place throughout.
+        supervisor.request_stop(sig)
 
     old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    supervisor.start()
     try:
-        return _serve(args, stop_requested)
+        return _serve(args, supervisor)
+    except Exception as e:  # an unexpected error anywhere in start-up or shutdown: one line, status 1
+        log.debug("serve failed", exc_info=True)
+        print(f"error: serve failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+        return 1
     finally:
+        supervisor.close()
         for s, h in old_handlers.items():
             signal.signal(s, h)
 
 
-def _serve(args: argparse.Namespace, stop_requested: list[int]) -> int:
+def _serve(args: argparse.Namespace, supervisor: Supervisor) -> int:
     from app.live.security import allowed_hosts_for, resolve_token
 
-    if args.api_port == args.viser_port and args.api_port != 0:
-        return _error(f"--api-port and --viser-port are both {args.api_port}")
     if not args.checkpoint_every_s > 0:
         return _error(f"--checkpoint-every-s must be positive, got {args.checkpoint_every_s}")
     try:
@@ -181,17 +127,15 @@ def _serve(args: argparse.Namespace, stop_requested: list[int]) -> int:
             _bind(args.host, args.viser_port).close()
         except PortInUse as e:
             return _error(f"dashboard {e}; choose another with --viser-port")
-        return _run(args, api_sock, stop_requested)
+        return _run(args, api_sock, supervisor)
     finally:
         api_sock.close()
 
 
-def _run(args: argparse.Namespace, api_sock: socket.socket, stop_requested: list[int]) -> int:
+def _run(args: argparse.Namespace, api_sock: socket.socket, supervisor: Supervisor) -> int:
     import asyncio
 
-    import uvicorn
-
-    from app.live.api import MAX_BODY_BYTES, create_app
+    from app.live.api import create_app
     from app.live.loop import ControlLoop
     from app.live.security import SecurityConfig, allowed_hosts_for, cookie_name_for
     from app.session.checkpoint import CheckpointError, load_checkpoint
@@ -201,13 +145,16 @@ def _run(args: argparse.Namespace, api_sock: socket.socket, stop_requested: list
     security = SecurityConfig(token=token, allowed_hosts=allowed_hosts_for(args.host, api_port, args.allowed_host),
                               cookie_name=cookie_name_for(api_port))
     try:
-        loop = ControlLoop(_loop_config(args))
-    except (ValueError, KeyError, OSError, TypeError) as e:
-        return _error(str(e))
+        loop = ControlLoop(loop_config(args))
+    except Exception as e:  # a bad option or an arm that cannot be reached: one line, no traceback
+        log.debug("the control loop could not be built", exc_info=True)
+        return _error(str(e) if isinstance(e, (ValueError, KeyError, OSError)) else f"{type(e).__name__}: {e}")
+    supervisor.emergency = lambda: emergency_hold(loop)
     dashboard = None
+    dashboard_ready = True
     refused: list[bool] = []
     try:
-        ckpt = _checkpoint_path(args)
+        ckpt = checkpoint_path(args)
         if args.resume:
             if ckpt is None or not ckpt.is_file():
                 refused.append(True)
@@ -218,32 +165,68 @@ def _run(args: argparse.Namespace, api_sock: socket.socket, stop_requested: list
                 refused.append(True)  # stop() must not overwrite the file it refused
                 return _error(f"{e} (move it away or choose another --checkpoint)")
             print(f"resumed the learner from {ckpt} (step {meta.get('step')})", flush=True)
+        if supervisor.stopping.is_set():
+            return supervisor.exit_code
         loop.start()
-        dashboard, message = _start_dashboard(loop, args)
+        watch_loop(supervisor, loop)
+        dashboard, dashboard_ready, message = _start_dashboard(loop, args, supervisor)
         if message:
             return _error(message)
+        if supervisor.stopping.is_set():
+            return supervisor.exit_code
         viser_port = None if dashboard is None else dashboard.port
         if dashboard is not None:
             message = _guard_dashboard(dashboard, args, security)
             if message:
                 return _error(message)
+            watch_dashboard(supervisor, dashboard)
         app = create_app(loop, viser_port=viser_port, checkpoint_dir=args.checkpoint_dir, security=security)
-        # proxy_headers=False: the client address (loopback or not) is the socket's peer, never a header.
-        config = uvicorn.Config(app, host=args.host, port=args.api_port, ws="websockets-sansio",
-                                log_level="warning", timeout_graceful_shutdown=3,
-                                ws_max_size=MAX_BODY_BYTES, proxy_headers=False, server_header=False)
-        server = uvicorn.Server(config)
+        server = _uvicorn_server(app, args)
         _tune_runtime()
-        if stop_requested:
-            return 0
+
+        def stop_uvicorn() -> None:
+            server.should_exit = True
+            if supervisor.failure is not None or len(supervisor.signals) > 1:
+                server.force_exit = True  # a failure or a second signal: do not wait for open connections
+
+        supervisor.on_stop(stop_uvicorn)
+        if supervisor.stopping.is_set():
+            return supervisor.exit_code
+        supervisor.starting = False
         ok = asyncio.run(_serve_api(server, api_sock, lambda: _print_urls(args, api_sock, viser_port, security)))
-        ckpt = _checkpoint_path(args)
-        print("stopping: the arm holds" + (f", learner saved to {ckpt}" if ckpt else ""), flush=True)
-        return 0 if ok else 1
+        if not supervisor.stopping.is_set():  # uvicorn ended by itself (or never started)
+            supervisor.fail("the HTTP API server (uvicorn) " + ("stopped" if ok else "did not start"))
+        ckpt = checkpoint_path(args)
+        print("stopping: the arm holds" + (f", learner saved to {ckpt}" if ckpt and not refused else ""), flush=True)
+        return supervisor.exit_code
     finally:
-        if dashboard is not None:
-            dashboard.stop()
-        loop.stop(checkpoint=not refused)
+        loop.stop(checkpoint=not refused)  # first: the arm holds, the recording is closed
+        if dashboard is not None and dashboard_ready:
+            try:
+                dashboard.stop()
+            except Exception as e:  # a viser whose thread died cannot be stopped cleanly: it dies with us
+                log.debug("dashboard stop failed: %s", e)
+
+
+def _uvicorn_server(app: Any, args: argparse.Namespace) -> Any:
+    import uvicorn
+
+    from app.live.api import MAX_BODY_BYTES
+
+    class _Uvicorn(uvicorn.Server):
+        """uvicorn without its own signal handlers: serve's stay in place, so a signal also
+        reaches the supervisor (and its deadline) while uvicorn runs."""
+
+        def capture_signals(self) -> Any:
+            import contextlib
+
+            return contextlib.nullcontext()
+
+    # proxy_headers=False: the client address (loopback or not) is the socket's peer, never a header.
+    config = uvicorn.Config(app, host=args.host, port=args.api_port, ws="websockets-sansio",
+                            log_level="warning", timeout_graceful_shutdown=3,
+                            ws_max_size=MAX_BODY_BYTES, proxy_headers=False, server_header=False)
+    return _Uvicorn(config)
 
 
 def _tune_runtime() -> None:
@@ -278,21 +261,47 @@ def _guard_dashboard(dashboard: Any, args: argparse.Namespace, security: Any) ->
     return None
 
 
-def _start_dashboard(loop: Any, args: argparse.Namespace) -> tuple[Any, str | None]:
-    """(dashboard or None, error message or None)."""
+def _start_dashboard(loop: Any, args: argparse.Namespace,
+                     supervisor: Supervisor) -> tuple[Any, bool, str | None]:
+    """(dashboard or None, whether its start returned, error message or None).
+
+    ``Dashboard.start`` runs in a helper thread while this one waits: viser's
+    start-up waits without a timeout for its server thread, which may have died
+    (the supervisor sees that through the thread's exception), and a signal must
+    still stop the service meanwhile.
+    """
     if getattr(args, "no_dashboard", False):
-        return None, None
+        return None, True, None
     try:
         from app.live.dashboard import Dashboard
     except ImportError as e:
         print(f"warning: no dashboard ({e}); serving the API only", file=sys.stderr, flush=True)
-        return None, None
+        return None, True, None
     dashboard = Dashboard(loop, host=args.host, port=args.viser_port)
-    dashboard.start()
+    errors: list[BaseException] = []
+
+    def start() -> None:
+        try:
+            dashboard.start()
+        except BaseException as e:
+            errors.append(e)
+
+    starter = threading.Thread(target=start, name="dashboard-start", daemon=True)
+    starter.start()
+    deadline = time.monotonic() + DASHBOARD_START_TIMEOUT_S
+    while starter.is_alive() and not supervisor.stopping.is_set() and time.monotonic() < deadline:
+        starter.join(timeout=0.05)
+    if starter.is_alive():
+        if not supervisor.stopping.is_set():
+            supervisor.fail(f"the dashboard did not start within {DASHBOARD_START_TIMEOUT_S:.0f} s")
+        return None, False, None
+    if errors:
+        err = errors[0]
+        return dashboard, True, f"the dashboard could not start: {type(err).__name__}: {err}"
     if args.viser_port != 0 and dashboard.port != args.viser_port:
         # viser moves to the next free port when its port is taken: refuse instead.
-        return dashboard, f"dashboard port {args.viser_port} was taken (viser moved to {dashboard.port})"
-    return dashboard, None
+        return dashboard, True, f"dashboard port {args.viser_port} was taken (viser moved to {dashboard.port})"
+    return dashboard, True, None
 
 
 async def _serve_api(server: Any, sock: socket.socket, on_started: Any) -> bool:
