@@ -193,7 +193,12 @@ def _run(args: argparse.Namespace, api_sock: socket.socket, supervisor: Supervis
         if supervisor.stopping.is_set():
             return supervisor.exit_code
         supervisor.starting = False
-        ok = asyncio.run(_serve_api(server, api_sock, lambda: _print_urls(args, api_sock, viser_port, security)))
+        try:
+            ok = asyncio.run(_serve_api(server, api_sock, lambda: _print_urls(args, api_sock, viser_port, security)))
+        except Exception as e:
+            log.debug("uvicorn died", exc_info=True)
+            supervisor.fail(f"the HTTP API server (uvicorn) died ({type(e).__name__}: {e})")
+            ok = False
         if not supervisor.stopping.is_set():  # uvicorn ended by itself (or never started)
             supervisor.fail("the HTTP API server (uvicorn) " + ("stopped" if ok else "did not start"))
         ckpt = checkpoint_path(args)
@@ -223,8 +228,10 @@ def _uvicorn_server(app: Any, args: argparse.Namespace) -> Any:
             return contextlib.nullcontext()
 
     # proxy_headers=False: the client address (loopback or not) is the socket's peer, never a header.
+    # lifespan="off": the app has no start-up or shutdown hooks (the loop is started and stopped
+    # here), and a forced exit would otherwise cancel the lifespan task with a logged traceback.
     config = uvicorn.Config(app, host=args.host, port=args.api_port, ws="websockets-sansio",
-                            log_level="warning", timeout_graceful_shutdown=3,
+                            log_level="warning", timeout_graceful_shutdown=3, lifespan="off",
                             ws_max_size=MAX_BODY_BYTES, proxy_headers=False, server_header=False)
     return _Uvicorn(config)
 
@@ -286,11 +293,13 @@ def _start_dashboard(loop: Any, args: argparse.Namespace,
         except BaseException as e:
             errors.append(e)
 
+    supervisor.phase = "the dashboard's start-up (viser)"
     starter = threading.Thread(target=start, name="dashboard-start", daemon=True)
     starter.start()
     deadline = time.monotonic() + DASHBOARD_START_TIMEOUT_S
     while starter.is_alive() and not supervisor.stopping.is_set() and time.monotonic() < deadline:
         starter.join(timeout=0.05)
+    supervisor.phase = "start-up"
     if starter.is_alive():
         if not supervisor.stopping.is_set():
             supervisor.fail(f"the dashboard did not start within {DASHBOARD_START_TIMEOUT_S:.0f} s")

@@ -105,6 +105,8 @@ class Supervisor:
         """Clock time at which the watchdog ends the process (None: not stopping)."""
         self.starting = True
         """During start-up any thread's uncaught exception is a failure (its part may not be registered yet)."""
+        self.phase = "start-up"
+        """What is starting (named in the reason when an unregistered thread dies meanwhile)."""
         self._done = threading.Event()
         self._watchdog: threading.Thread | None = None
         self._previous_hook: Callable[[threading.ExceptHookArgs], Any] | None = None
@@ -234,7 +236,7 @@ class Supervisor:
         if name is not None:
             self.fail(f"{name} died ({cause})")
         elif self.starting and thread is not None:
-            self.fail(f"thread {thread.name!r} died during start-up ({cause})")
+            self.fail(f"{self.phase} failed: thread {thread.name!r} died ({cause})")
         elif self._previous_hook is not None:
             self._previous_hook(args)
 
