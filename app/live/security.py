@@ -16,16 +16,25 @@ applies the same checks to the viser dashboard's WebSocket):
   Comparison is constant-time (:func:`hmac.compare_digest`). Failures: HTTP 401
   (``WWW-Authenticate: Bearer``); WebSockets are accepted and closed at once with
   code 1008 and a reason, so a page can tell "refused" from "server down".
-* **Browser cookie.** A browser never needs to type the token: a GET of an entry
-  page (``/``, ``/static/index.html``, ``/docs``, ``/redoc``) from a *loopback
-  client address* sets the cookie ``dpcc_token_<api port>`` (HttpOnly,
-  SameSite=Strict, Path=/) holding the token; on a non-loopback bind the user
-  opens the printed ``http://host:port/?token=...`` once, which sets the same
-  cookie and redirects to the page without the token in the address bar. The
-  browser then sends the cookie itself with every same-origin ``fetch`` and
+* **Browser cookie.** A browser on this machine never needs to type the token: a
+  GET of an entry page (``/``, ``/static/index.html``, ``/docs``, ``/redoc``)
+  that is *plainly local* (:func:`may_issue_cookie`: a loopback client address,
+  a loopback name in Host, no proxy header such as ``Forwarded``,
+  ``X-Forwarded-For``, ``X-Real-IP`` or ``Via``, and not HTTP/1.0, which nginx
+  uses to reach its upstream by default) sets the cookie ``dpcc_token_<api
+  port>`` (HttpOnly, SameSite=Strict, Path=/; Secure over HTTPS) holding the
+  token. Anyone else, including every browser behind a reverse proxy on this
+  machine, opens the printed ``http://host:port/?token=...`` once, which sets the
+  same cookie and redirects to the page without the token in the address bar.
+  The browser then sends the cookie itself with every same-origin ``fetch`` and
   WebSocket, and (cookies ignore ports) with the viser dashboard's WebSocket on
-  the same host. Consequence to know: the token keeps the *network* out, not
-  other users of this machine (any local process can fetch ``/`` over loopback).
+  the same host. Consequences to know: the token keeps the *network* out, not
+  other users of this machine (any local process can fetch ``/`` over
+  loopback); and a proxy that hides itself (no forwarding header, HTTP/1.1,
+  ``Host`` rewritten to 127.0.0.1) cannot be told from a local browser: put the
+  proxy in front as docs/deployment.md shows.
+* **Failed token attempts** are counted per client and slowed down
+  (:mod:`app.live.auth_throttle`); ``GET /api/metrics`` shows them.
 * **Host header** (DNS rebinding): only the bound host, ``localhost``,
   ``127.0.0.1`` and ``[::1]`` with the server's port, plus any ``--allowed-host``
   (a wildcard bind adds this machine's names and addresses) -> else 400.
@@ -51,18 +60,20 @@ import secrets
 import socket
 import stat
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Awaitable, Callable, Iterable, Mapping
 from urllib.parse import parse_qsl, urlencode, urlsplit
 
 from starlette.requests import cookie_parser
 
+from app.live.auth_throttle import AccessStats, client_key
+
 __all__ = [
     "SecurityConfig", "SecurityMiddleware", "TOKEN_SUBPROTOCOL_PREFIX", "MIN_TOKEN_CHARS",
     "is_loopback_host", "is_loopback_client", "allowed_hosts_for", "normalise_host",
     "resolve_token", "write_token_file", "read_token_file", "check_connection", "ConnectionVerdict",
-    "token_matches", "cookie_name_for",
+    "token_matches", "cookie_name_for", "PROXY_HEADERS", "is_proxied", "may_issue_cookie", "forwarded_proto",
 ]
 
 log = logging.getLogger(__name__)
@@ -77,6 +88,13 @@ OPEN_PAGES = frozenset({"/"})
 OPEN_PREFIXES = ("/static/",)
 """The input page's own files (no data in them) load without a token."""
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+PROXY_HEADERS = frozenset({
+    "forwarded", "via", "x-real-ip", "x-client-ip", "client-ip", "true-client-ip", "cf-connecting-ip",
+    "fastly-client-ip", "x-cluster-client-ip", "x-original-forwarded-for", "x-proxyuser-ip", "x-original-host",
+    "x-original-url", "x-rewrite-url", "x-proxy-id", "x-host",
+})
+"""Headers a reverse proxy adds (besides every ``X-Forwarded-*``): their presence means the
+request was relayed, so its loopback peer address says nothing about the browser."""
 _ASGI = Callable[[dict[str, Any], Callable[[], Awaitable[dict[str, Any]]],
                   Callable[[dict[str, Any]], Awaitable[None]]], Awaitable[None]]
 
@@ -106,6 +124,48 @@ def is_loopback_client(client: Any) -> bool:
         return False
     ip = _ip(str(client[0]))
     return ip is not None and ip.is_loopback
+
+
+def is_proxied(headers: Mapping[str, str]) -> bool:
+    """The request carries a header a proxy adds (:data:`PROXY_HEADERS` or any ``X-Forwarded-*``)."""
+    return any(name in PROXY_HEADERS or name.startswith("x-forwarded-") for name in headers)
+
+
+def _host_name(host_header: str) -> str:
+    """The name part of a Host header (``[::1]:8000`` -> ``::1``, ``localhost:8000`` -> ``localhost``)."""
+    h = host_header.strip()
+    if h.startswith("["):
+        return h[1:h.find("]")] if "]" in h else h
+    return h.rpartition(":")[0] if h.count(":") == 1 else h
+
+
+def may_issue_cookie(client: Any, headers: Mapping[str, str], http_version: str | None = None) -> bool:
+    """A request that is plainly from a browser on this machine: loopback peer, loopback name in
+    Host, no proxy header, not HTTP/1.0. Only such a request gets the token cookie unasked."""
+    if not is_loopback_client(client) or is_proxied(headers) or http_version == "1.0":
+        return False
+    host = headers.get("host")
+    return host is not None and is_loopback_host(_host_name(host))
+
+
+def forwarded_proto(headers: Mapping[str, str]) -> str | None:
+    """The scheme the browser used, as a proxy reports it (``X-Forwarded-Proto`` or ``Forwarded:
+    proto=``), lower case; None if not reported.
+
+    Used only to tell which origin the browser is on (Origin check, default port, the cookie's
+    Secure flag), never to decide who may connect: a browser cannot set this header on a
+    cross-site request (it is not CORS-safelisted and this server answers no preflight).
+    """
+    xfp = headers.get("x-forwarded-proto")
+    if xfp:
+        return xfp.split(",")[0].strip().lower() or None
+    fwd = headers.get("forwarded")
+    if fwd:
+        for pair in fwd.split(",")[0].split(";"):
+            key, _, value = pair.strip().partition("=")
+            if key.lower() == "proto" and value:
+                return value.strip('"').lower()
+    return None
 
 
 def _bracket(host: str) -> str:
@@ -275,6 +335,8 @@ class SecurityConfig:
     entry_paths: frozenset[str] = ENTRY_PATHS
     open_pages: frozenset[str] = OPEN_PAGES
     open_prefixes: tuple[str, ...] = OPEN_PREFIXES
+    stats: AccessStats = field(default_factory=AccessStats, compare=False)
+    """Refusals and the failed-attempt throttle (shared with the dashboard's guard; in /api/metrics)."""
 
 
 @dataclass(frozen=True)
@@ -282,6 +344,8 @@ class ConnectionVerdict:
     status: int
     """200: pass; 400: bad Host; 403: cross-origin; 401: no or wrong token."""
     reason: str = ""
+    failed_attempt: bool = False
+    """401 because a credential was presented and was wrong (counted and slowed per client)."""
     subprotocol: str | None = None
     """The ``dpcc-token.*`` subprotocol that carried the token (to echo on accept)."""
     via_query: bool = False
@@ -319,17 +383,24 @@ def _origin_ok(origin: str, host_norm: str | None, secure: bool) -> bool:
     return o is not None and o == host_norm
 
 
+def is_secure(scheme: str, headers: Mapping[str, str]) -> bool:
+    """The browser is on HTTPS: the connection's scheme, or a TLS proxy's ``X-Forwarded-Proto``."""
+    return scheme in ("https", "wss") or forwarded_proto(headers) in ("https", "wss")
+
+
 def check_connection(cfg: SecurityConfig, *, method: str, path: str, query: str, headers: Mapping[str, str],
-                     client: Any, websocket: bool, scheme: str = "http") -> ConnectionVerdict:
+                     client: Any, websocket: bool, scheme: str = "http",
+                     http_version: str | None = None) -> ConnectionVerdict:
     """The verdict for one HTTP request or WebSocket handshake (``headers``: lower-case names;
-    ``scheme``: the ASGI scope's, http/https/ws/wss)."""
+    ``scheme``: the ASGI scope's, http/https/ws/wss; ``http_version``: the scope's)."""
+    secure = is_secure(scheme, headers)
     host_raw = headers.get("host", "")
-    host_norm = normalise_host(host_raw, 443 if scheme in ("https", "wss") else 80) if host_raw else None
+    host_norm = normalise_host(host_raw, 443 if secure else 80) if host_raw else None
     if cfg.allowed_hosts is not None and (host_norm is None or host_norm not in cfg.allowed_hosts):
         return ConnectionVerdict(400, f"Host {host_raw!r} is not served here (DNS rebinding protection)")
     origin = headers.get("origin")
     if websocket or method.upper() not in SAFE_METHODS:
-        if origin is not None and not _origin_ok(origin, host_norm, scheme in ("https", "wss")):
+        if origin is not None and not _origin_ok(origin, host_norm, secure):
             return ConnectionVerdict(403, f"cross-origin request from {origin!r} refused")
         if headers.get("sec-fetch-site") == "cross-site":
             return ConnectionVerdict(403, "cross-site request refused")
@@ -339,23 +410,29 @@ def check_connection(cfg: SecurityConfig, *, method: str, path: str, query: str,
     if path in cfg.open_paths or (not websocket and method.upper() == "OPTIONS"):
         return ConnectionVerdict(200)
     # Credentials, in order: bearer header, cookie, then (WebSockets and entry pages) the query.
-    if token_matches(_bearer(headers), token) or token_matches(_cookies(headers).get(cfg.cookie_name), token):
+    bearer, cookie = _bearer(headers), _cookies(headers).get(cfg.cookie_name)
+    if token_matches(bearer, token) or token_matches(cookie, token):
         return ConnectionVerdict(200)
+    presented = bool(bearer or cookie)
     entry = not websocket and path in cfg.entry_paths and method.upper() in ("GET", "HEAD")
     q = dict(parse_qsl(query, keep_blank_values=True)) if query else {}
     if (websocket or entry) and "token" in q:
         if token_matches(q["token"], token):
             return ConnectionVerdict(200, via_query=True)
-        return ConnectionVerdict(401, "wrong access token")
+        return ConnectionVerdict(401, "wrong access token", failed_attempt=True)
     if websocket:
         for p in (s.strip() for s in headers.get("sec-websocket-protocol", "").split(",")):
-            if p.startswith(TOKEN_SUBPROTOCOL_PREFIX) and token_matches(p[len(TOKEN_SUBPROTOCOL_PREFIX):], token):
-                return ConnectionVerdict(200, subprotocol=p)
-    if entry and is_loopback_client(client):
+            if p.startswith(TOKEN_SUBPROTOCOL_PREFIX):
+                if token_matches(p[len(TOKEN_SUBPROTOCOL_PREFIX):], token):
+                    return ConnectionVerdict(200, subprotocol=p)
+                presented = True
+    if entry and may_issue_cookie(client, headers, http_version):
         return ConnectionVerdict(200)  # the middleware sets the cookie on the way out
     if not websocket and method.upper() in ("GET", "HEAD") and (
             path in cfg.open_pages or path.startswith(cfg.open_prefixes)):
         return ConnectionVerdict(200)  # the page itself holds nothing; its API calls need the token
+    if presented:
+        return ConnectionVerdict(401, "wrong access token", failed_attempt=True)
     return ConnectionVerdict(401, "an access token is required (Authorization: Bearer <token>)")
 
 
@@ -380,11 +457,13 @@ class SecurityMiddleware:
         self.app = app
         self.config = config
         self.refused = 0
-        """Requests and WebSockets refused so far (any reason)."""
+        """Requests and WebSockets refused so far (any reason; by status in ``config.stats``)."""
 
-    def _cookie_header(self) -> tuple[bytes, bytes]:
+    def _cookie_header(self, secure: bool = False) -> tuple[bytes, bytes]:
         assert self.config.token is not None
         value = f"{self.config.cookie_name}={self.config.token}; Path=/; HttpOnly; SameSite=Strict"
+        if secure:
+            value += "; Secure"
         return b"set-cookie", value.encode("latin-1")
 
     async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
@@ -396,14 +475,20 @@ class SecurityMiddleware:
         path = scope.get("path", "")
         query = scope.get("query_string", b"").decode("latin-1")
         method = scope.get("method", "GET")
+        client = scope.get("client")
+        scheme = scope.get("scheme", "http")
         verdict = check_connection(self.config, method=method, path=path, query=query, headers=headers,
-                                   client=scope.get("client"), websocket=kind == "websocket",
-                                   scheme=scope.get("scheme", "http"))
+                                   client=client, websocket=kind == "websocket", scheme=scheme,
+                                   http_version=scope.get("http_version"))
         if not verdict.ok:
-            self.refused += 1
+            if verdict.failed_attempt:
+                key = client_key(client, headers, loopback=is_loopback_client(client))
+                if not await self.config.stats.failed_attempt(key):
+                    verdict = ConnectionVerdict(429, "too many failed token attempts from this client at once")
+            self.refused = self.config.stats.count_refusal(verdict.status)
             if self.refused <= 20 or self.refused % 100 == 0:  # a flood of refusals is not a flood of logs
                 what = "WebSocket" if kind == "websocket" else method
-                who = (scope.get("client") or ("?",))[0]
+                who = (client or ("?",))[0]
                 log.warning("refused %s %s from %s: %s (%d refused so far)", what, path, who, verdict.reason,
                             self.refused)
             if kind == "websocket":
@@ -418,25 +503,26 @@ class SecurityMiddleware:
                 await self.app(scope, receive, send)
             return
         token = self.config.token
+        secure = is_secure(scheme, headers)
         if token is not None and path in self.config.entry_paths and method in ("GET", "HEAD"):
             if verdict.via_query:  # set the cookie and drop the token from the address bar
                 rest = [(k, v) for k, v in parse_qsl(query, keep_blank_values=True) if k != "token"]
                 location = path + ("?" + urlencode(rest) if rest else "")
                 await send({"type": "http.response.start", "status": 303,
-                            "headers": [(b"location", location.encode("latin-1")), self._cookie_header(),
+                            "headers": [(b"location", location.encode("latin-1")), self._cookie_header(secure),
                                         (b"cache-control", b"no-store"), (b"content-length", b"0")]})
                 await send({"type": "http.response.body", "body": b""})
                 return
-            if is_loopback_client(scope.get("client")) and not token_matches(
+            if may_issue_cookie(client, headers, scope.get("http_version")) and not token_matches(
                     _cookies(headers).get(self.config.cookie_name), token):
-                await self.app(scope, receive, self._add_cookie(send))
+                await self.app(scope, receive, self._add_cookie(send, secure))
                 return
         await self.app(scope, receive, send)
 
-    def _add_cookie(self, send: Any) -> Any:
+    def _add_cookie(self, send: Any, secure: bool) -> Any:
         async def wrapped(message: dict[str, Any]) -> None:
             if message["type"] == "http.response.start":
-                message = {**message, "headers": [*message.get("headers", ()), self._cookie_header(),
+                message = {**message, "headers": [*message.get("headers", ()), self._cookie_header(secure),
                                                   (b"cache-control", b"no-store")]}
             await send(message)
 
@@ -457,6 +543,8 @@ class SecurityMiddleware:
         headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
         if verdict.status == 401:
             headers.append((b"www-authenticate", b'Bearer realm="dpcc"'))
+        elif verdict.status == 429:
+            headers.append((b"retry-after", b"1"))
         await send({"type": "http.response.start", "status": verdict.status, "headers": headers})
         await send({"type": "http.response.body", "body": body})
 

@@ -261,7 +261,7 @@ def _guard_dashboard(dashboard: Any, args: argparse.Namespace, security: Any) ->
     from app.live.viser_guard import harden_viser
 
     try:
-        harden_viser(server, token=security.token, cookie_name=security.cookie_name,
+        harden_viser(server, token=security.token, cookie_name=security.cookie_name, stats=security.stats,
                      allowed_hosts=allowed_hosts_for(args.host, int(dashboard.port), args.allowed_host))
     except RuntimeError as e:
         return str(e)

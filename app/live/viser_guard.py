@@ -19,6 +19,10 @@ remove the handler). :func:`harden_viser` fixes all of it on a running server:
   ``?token=``, ``Authorization: Bearer`` or the ``dpcc-token.*`` subprotocol.
   A refused connection is closed with 1008 before viser reads from it;
   connections opened before the call are checked the same way and closed.
+  A wrong token is a failed attempt, counted and slowed per client together with
+  the API's (the same :class:`app.live.auth_throttle.AccessStats`); the dashboard
+  never hands out the token itself, so behind a proxy it is reached only by a
+  browser that opened the API's ``?token=`` URL once (or sends the token).
 
 viser internals used (1.1.1): ``ViserServer._websock_server`` (the infra
 ``WebsockServer``) with ``_incoming_handlers``, ``register_handler``,
@@ -35,7 +39,14 @@ import logging
 import threading
 from typing import Any, Iterable
 
-from app.live.security import SecurityConfig, allowed_hosts_for, check_connection
+from app.live.auth_throttle import AccessStats, client_key
+from app.live.security import (
+    ConnectionVerdict,
+    SecurityConfig,
+    allowed_hosts_for,
+    check_connection,
+    is_loopback_client,
+)
 
 __all__ = ["harden_viser", "guard_stats"]
 
@@ -52,7 +63,7 @@ def _share_messages() -> tuple[type, type]:
 
 
 def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "dpcc_token",
-                 allowed_hosts: Iterable[str] | None = None) -> None:
+                 allowed_hosts: Iterable[str] | None = None, stats: AccessStats | None = None) -> None:
     """Make ``server`` (a started :class:`viser.ViserServer`) refuse share tunnels and
     connections that do not belong (see the module docstring). Idempotent; a later
     call may add a token.
@@ -63,6 +74,9 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
         cookie_name: the API's token cookie (``app.live.security.cookie_name_for(api_port)``).
         allowed_hosts: ``name:port`` Host values; default: the server's bound host,
             localhost, 127.0.0.1 and [::1] with its port.
+        stats: where refusals and failed token attempts are counted and throttled
+            (``serve`` passes the API's, so both count together); default: the
+            guard's own.
     """
     ws = getattr(server, "_websock_server", None)
     needed = ("_incoming_handlers", "register_handler", "_client_connect_cb", "_live_connections")
@@ -104,14 +118,18 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
     # 2. Host / Origin / token for every dashboard WebSocket.
     if allowed_hosts is None:
         allowed_hosts = allowed_hosts_for(str(getattr(ws, "_host", "127.0.0.1")), int(server.get_port()))
+    if stats is None:
+        stats = state.get("stats") or AccessStats()
+    state["stats"] = stats
     cfg = SecurityConfig(token=token, allowed_hosts=frozenset(allowed_hosts), cookie_name=cookie_name,
-                         open_paths=frozenset(), entry_paths=frozenset(), open_pages=frozenset(), open_prefixes=())
+                         open_paths=frozenset(), entry_paths=frozenset(), open_pages=frozenset(), open_prefixes=(),
+                         stats=stats)
     state["config"] = cfg
 
-    def verdict_for(connection: Any) -> str | None:
+    def verdict_for(connection: Any) -> tuple[ConnectionVerdict, dict[str, str]]:
         request = getattr(connection, "request", None)
         if request is None:
-            return "no handshake request"
+            return ConnectionVerdict(400, "no handshake request"), {}
         path, _, query = str(request.path).partition("?")
         headers: dict[str, str] = {}
         for k, v in request.headers.raw_items():
@@ -119,13 +137,21 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
             headers[name] = headers[name] + ("; " if name == "cookie" else ", ") + v if name in headers else v
         v = check_connection(state["config"], method="GET", path=path, query=query, headers=headers,
                              client=getattr(connection, "remote_address", None), websocket=True)
-        return None if v.ok else v.reason
+        return v, headers
 
-    async def close(client_id: Any, connection: Any, reason: str) -> None:
+    async def close(client_id: Any, connection: Any, verdict: ConnectionVerdict, headers: dict[str, str]) -> None:
+        config: SecurityConfig = state["config"]
+        reason = verdict.reason
+        peer = getattr(connection, "remote_address", None)
+        if verdict.failed_attempt:
+            key = client_key(peer, headers, loopback=is_loopback_client(peer))
+            if not await config.stats.failed_attempt(key):
+                verdict = ConnectionVerdict(429, "too many failed token attempts from this client at once")
+                reason = verdict.reason
+        config.stats.count_refusal(verdict.status)
         with state["lock"]:
             state["refused_connections"] += 1
-        log.warning("viser: refused dashboard connection %s from %s: %s", client_id,
-                    getattr(connection, "remote_address", "?"), reason)
+        log.warning("viser: refused dashboard connection %s from %s: %s", client_id, peer or "?", reason)
         try:
             await connection.close(1008, reason[:120])
         except Exception:  # already gone
@@ -135,9 +161,9 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
         connection = ws._live_connections.get(conn.client_id)
         if connection is None:
             return
-        reason = verdict_for(connection)
-        if reason is not None:
-            await close(conn.client_id, connection, reason)
+        verdict, headers = verdict_for(connection)
+        if not verdict.ok:
+            await close(conn.client_id, connection, verdict, headers)
 
     if not state.get("gate_installed"):
         ws._client_connect_cb.insert(0, gate)  # before viser's own: it must not build GUI for a refused client
@@ -145,9 +171,9 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
 
     async def sweep() -> None:
         for client_id, connection in list(ws._live_connections.items()):
-            reason = verdict_for(connection)
-            if reason is not None:
-                await close(client_id, connection, reason)
+            verdict, headers = verdict_for(connection)
+            if not verdict.ok:
+                await close(client_id, connection, verdict, headers)
 
     event_loop = getattr(ws, "_background_event_loop", None) or getattr(server, "_event_loop", None)
     if event_loop is not None and ws._live_connections:

@@ -15,6 +15,7 @@ with warnings.catch_warnings():  # starlette prefers httpx2; httpx is what is in
     from fastapi.testclient import TestClient
 
 from app.live.api import create_app
+from app.live.auth_throttle import AccessStats
 from app.live.loop import ControlLoop, LoopConfig
 from app.live.security import SecurityConfig, allowed_hosts_for, cookie_name_for
 
@@ -34,9 +35,14 @@ def loop(tmp_path: Path) -> Iterator[ControlLoop]:
     lp.stop()
 
 
+FAST_THROTTLE_S = 0.01
+"""The failed-attempt delay in these tests (0.5 s by default: tests/security/test_throttle.py checks that)."""
+
+
 @pytest.fixture
 def security() -> SecurityConfig:
-    return SecurityConfig(token=TOKEN, allowed_hosts=allowed_hosts_for("127.0.0.1", API_PORT), cookie_name=COOKIE)
+    return SecurityConfig(token=TOKEN, allowed_hosts=allowed_hosts_for("127.0.0.1", API_PORT), cookie_name=COOKIE,
+                          stats=AccessStats(delay_s=FAST_THROTTLE_S))
 
 
 @pytest.fixture
