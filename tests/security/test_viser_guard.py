@@ -21,6 +21,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection, connect
 from websockets.typing import Subprotocol
 
+from app.live.auth_throttle import AccessStats
 from app.live.viser_guard import guard_stats, harden_viser
 
 SUBPROTOCOL = Subprotocol(f"viser-v{viser.__version__}")
@@ -194,3 +195,20 @@ def test_connections_opened_before_hardening_are_checked_too(server: viser.Viser
         assert _drained_close_code(early) == 1008
     finally:
         early.close()
+
+
+def test_wrong_tokens_on_the_dashboard_count_with_the_apis(server: viser.ViserServer) -> None:
+    """The dashboard shares the API's AccessStats: its failed attempts are slowed and counted there."""
+    stats = AccessStats(delay_s=0.3)
+    harden_viser(server, token=TOKEN, cookie_name="dpcc_token_8000", stats=stats)
+    port = server.get_port()
+    t0 = time.monotonic()
+    with _connect(port, headers={"Cookie": "dpcc_token_8000=wrong-token-wrong-token",
+                                 "X-Forwarded-For": "203.0.113.9"}) as ws:
+        assert _closed_code(ws) == 1008
+    assert time.monotonic() - t0 >= stats.delay_s
+    with _connect(port) as ws:  # no token at all: refused, not an attempt
+        assert _closed_code(ws) == 1008
+    read = stats.read()
+    assert read["failed_token_attempts"] == 1 and read["refused"] == {"401": 2}
+    assert read["clients"][0]["client"] == "203.0.113.9 via 127.0.0.1"
