@@ -63,8 +63,10 @@ MUTATIONS: list[tuple[str, str, Any]] = [
 
 
 def nginx_config(*, prefix: Path, cert: Path, key: Path, public_api_port: int, api_port: int,
-                 public_dashboard_port: int, dashboard_port: int, run_as_root: bool = False) -> str:
-    """The configuration of docs/deployment.md with this test's ports and files."""
+                 public_dashboard_port: int, dashboard_port: int, run_as_root: bool = False,
+                 naive_port: int | None = None) -> str:
+    """The configuration of docs/deployment.md with this test's ports and files (plus, on
+    ``naive_port``, the one-line ``proxy_pass`` a hurried admin writes: not in the docs)."""
     def server(listen: int, upstream: int) -> str:
         return f"""
     server {{
@@ -83,6 +85,8 @@ def nginx_config(*, prefix: Path, cert: Path, key: Path, public_api_port: int, a
             proxy_read_timeout 1h;
         }}
     }}"""
+    naive = "" if naive_port is None else (
+        f"    server {{ listen 127.0.0.1:{naive_port}; location / {{ proxy_pass http://127.0.0.1:{api_port}; }} }}")
     temp = "\n".join(f"    {kind}_temp_path {prefix / kind};" for kind in ("client_body", "proxy", "fastcgi",
                                                                               "uwsgi", "scgi"))
     return f"""{"user root;" if run_as_root else ""}
@@ -97,6 +101,7 @@ http {{
     map $http_upgrade $connection_upgrade {{ default upgrade; '' close; }}
 {server(public_api_port, api_port)}
 {server(public_dashboard_port, dashboard_port)}
+{naive}
 }}
 """
 
@@ -173,7 +178,7 @@ def _closed_with(ws: Any, timeout_s: float = 10.0) -> int | None:
 
 
 @pytest.fixture
-def deployment(tmp_path: Path) -> Iterator[tuple[Proxy, subprocess.Popen[Any], Path]]:
+def deployment(tmp_path: Path) -> Iterator[tuple[Proxy, subprocess.Popen[Any], Path, int]]:
     if NGINX is None:
         if REQUIRED:
             pytest.fail("nginx is not installed but DPCC_REQUIRE_PROXY/DPCC_REQUIRE_BROWSER is set "
@@ -186,10 +191,10 @@ def deployment(tmp_path: Path) -> Iterator[tuple[Proxy, subprocess.Popen[Any], P
     subprocess.run([openssl, "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out", str(cert),
                     "-days", "1", "-subj", f"/CN={NAME}", "-addext", f"subjectAltName=DNS:{NAME}"],
                    check=True, capture_output=True, timeout=60)
-    api, dash, public_api, public_dash = (_free_port() for _ in range(4))
+    api, dash, public_api, public_dash, naive = (_free_port() for _ in range(5))
     conf = tmp_path / "nginx.conf"
     conf.write_text(nginx_config(prefix=tmp_path, cert=cert, key=key, public_api_port=public_api, api_port=api,
-                                 public_dashboard_port=public_dash, dashboard_port=dash,
+                                 public_dashboard_port=public_dash, dashboard_port=dash, naive_port=naive,
                                  run_as_root=hasattr(os, "geteuid") and os.geteuid() == 0))
     env = {**os.environ, "DPCC_TOKEN": TOKEN}
     serve_log = (tmp_path / "serve.log").open("w")
@@ -205,7 +210,7 @@ def deployment(tmp_path: Path) -> Iterator[tuple[Proxy, subprocess.Popen[Any], P
         _wait_port(public_api, nginx, "nginx")
         _wait_port(api, serve, "serve")
         _wait_port(dash, serve, "serve's dashboard")
-        yield Proxy(public_api, public_dash, cert), serve, tmp_path
+        yield Proxy(public_api, public_dash, cert), serve, tmp_path, naive
     finally:
         for proc, sig in ((nginx, signal.SIGQUIT), (serve, signal.SIGINT)):
             if proc.poll() is None:
@@ -226,10 +231,10 @@ def _angles(p: Proxy, cookie: dict[str, str]) -> list[float]:
 
 
 @pytest.mark.slow
-def test_nginx_with_tls_in_front_of_both_ports(deployment: tuple[Proxy, subprocess.Popen[Any], Path]) -> None:
+def test_nginx_with_tls_in_front_of_both_ports(deployment: tuple[Proxy, subprocess.Popen[Any], Path, int]) -> None:
     import viser
 
-    p, serve, tmp_path = deployment
+    p, serve, tmp_path, naive_port = deployment
     viser_proto = [f"viser-v{viser.__version__}"]
     bearer = {"Authorization": f"Bearer {TOKEN}"}
 
@@ -265,6 +270,16 @@ def test_nginx_with_tls_in_front_of_both_ports(deployment: tuple[Proxy, subproce
     status, _, body = p.request("GET", "/api/settings", headers=bearer)
     settings = json.loads(body)
     assert settings["k"] != 0.5 and settings["input_source"] == "api"
+
+    # Even nginx's bare `proxy_pass` (HTTP/1.0 upstream, Host rewritten to 127.0.0.1, no
+    # forwarding header) gets no cookie: HTTP/1.0 is not a browser.
+    conn = http.client.HTTPConnection("127.0.0.1", naive_port, timeout=10)
+    conn.request("GET", "/", headers={"Host": f"{NAME}:{naive_port}"})
+    r = conn.getresponse()
+    naive_raw = json.dumps(r.getheaders()).encode() + r.read()
+    conn.close()
+    assert r.status == 307 and r.getheader("set-cookie") is None
+    p.responses.append(("GET / through the bare proxy_pass", naive_raw))
 
     # 3. No response to a request without the token carried the token.
     leaks = [what for what, raw in p.responses if TOKEN.encode() in raw]
