@@ -61,7 +61,7 @@ def thread_alive(thread: threading.Thread | None, stopping: threading.Event | No
     sets its stop event and joins its thread; the liveness check must not read
     the short moment between the two as a death.
     """
-    if thread is None or thread.is_alive():
+    if thread is None or thread.ident is None or thread.is_alive():  # (ident None: not started yet)
         return True
     return stopping is not None and stopping.is_set()
 
