@@ -58,9 +58,10 @@ import os
 import secrets
 import stat
 import tempfile
+from collections.abc import Awaitable, Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Awaitable, Callable, Mapping
+from typing import Any
 from urllib.parse import parse_qsl, urlencode, urlsplit
 
 from starlette.requests import cookie_parser
@@ -79,10 +80,25 @@ from app.live.addresses import (
 from app.live.auth_throttle import AccessStats, client_key
 
 __all__ = [
-    "SecurityConfig", "SecurityMiddleware", "TOKEN_SUBPROTOCOL_PREFIX", "MIN_TOKEN_CHARS",
-    "is_loopback_host", "is_loopback_client", "allowed_hosts_for", "normalise_host",
-    "resolve_token", "write_token_file", "read_token_file", "check_connection", "ConnectionVerdict",
-    "token_matches", "cookie_name_for", "PROXY_HEADERS", "is_proxied", "may_issue_cookie", "forwarded_proto",
+    "MIN_TOKEN_CHARS",
+    "PROXY_HEADERS",
+    "TOKEN_SUBPROTOCOL_PREFIX",
+    "ConnectionVerdict",
+    "SecurityConfig",
+    "SecurityMiddleware",
+    "allowed_hosts_for",
+    "check_connection",
+    "cookie_name_for",
+    "forwarded_proto",
+    "is_loopback_client",
+    "is_loopback_host",
+    "is_proxied",
+    "may_issue_cookie",
+    "normalise_host",
+    "read_token_file",
+    "resolve_token",
+    "token_matches",
+    "write_token_file",
 ]
 
 log = logging.getLogger(__name__)

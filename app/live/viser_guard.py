@@ -37,7 +37,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 from app.live.auth_throttle import AccessStats, client_key
 from app.live.security import (
@@ -48,7 +49,7 @@ from app.live.security import (
     is_loopback_client,
 )
 
-__all__ = ["harden_viser", "guard_stats"]
+__all__ = ["guard_stats", "harden_viser"]
 
 log = logging.getLogger(__name__)
 
@@ -101,7 +102,6 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
         with state["lock"]:
             state["share_refusals"] += 1
         log.warning("viser: request_share_url() refused: the dashboard must not be shared publicly")
-        return None
 
     ws._incoming_handlers.pop(share_request, None)
     ws._incoming_handlers.pop(share_disconnect, None)
@@ -181,8 +181,8 @@ def harden_viser(server: Any, *, token: str | None = None, cookie_name: str = "d
             running = asyncio.get_running_loop()
         except RuntimeError:
             running = None
-        if running is event_loop:
-            event_loop.create_task(sweep())
+        if running is not None and running is event_loop:
+            running.create_task(sweep())
         else:
             asyncio.run_coroutine_threadsafe(sweep(), event_loop).result(timeout=15.0)
 

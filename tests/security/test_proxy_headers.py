@@ -10,11 +10,18 @@ cookie is Secure.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import pytest
 
-from app.live.security import SecurityConfig, allowed_hosts_for, check_connection, is_proxied, may_issue_cookie
+from app.live.security import (
+    SecurityConfig,
+    allowed_hosts_for,
+    check_connection,
+    is_proxied,
+    may_issue_cookie,
+)
 from tests.security.conftest import API_PORT, COOKIE, LOOPBACK_CLIENT, TOKEN
 
 PROXY_HEADERS = [

@@ -9,11 +9,18 @@ from __future__ import annotations
 
 import asyncio
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from app.live.auth_throttle import AccessStats, client_key
 from app.live.security import SecurityConfig, allowed_hosts_for
-from tests.security.conftest import API_PORT, COOKIE, LOOPBACK_CLIENT, REMOTE_CLIENT, TOKEN
+from tests.security.conftest import (
+    API_PORT,
+    COOKIE,
+    LOOPBACK_CLIENT,
+    REMOTE_CLIENT,
+    TOKEN,
+)
 
 WRONG = {"Authorization": "Bearer wrong-token-wrong-token-wrong"}
 BEARER = {"Authorization": f"Bearer {TOKEN}"}
