@@ -81,7 +81,12 @@ def _error(message: str) -> int:
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    """Run the service until a signal or a failure; the exit status (0 stopped, 1 failed, 2 refused)."""
+    """Run the service until a signal or a failure; the exit status (0 stopped, 1 failed, 2 refused).
+
+    This is a process's entry point: once a stop has begun, the supervisor's deadline
+    (2 s after a failure, 10 s after a signal) also covers the interpreter's exit after
+    this returns, and ends the process if it is still there.
+    """
     problem = validate_network_args(args)
     if problem:
         return _error(problem)
@@ -100,7 +105,7 @@ def run_serve(args: argparse.Namespace) -> int:
         print(f"error: serve failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
         return 1
     finally:
-        supervisor.close()
+        supervisor.close(keep_deadline=True)
         for s, h in old_handlers.items():
             signal.signal(s, h)
 

@@ -108,6 +108,7 @@ class Supervisor:
         self.phase = "start-up"
         """What is starting (named in the reason when an unregistered thread dies meanwhile)."""
         self._done = threading.Event()
+        self._keep_deadline = False
         self._watchdog: threading.Thread | None = None
         self._previous_hook: Callable[[threading.ExceptHookArgs], Any] | None = None
 
@@ -216,9 +217,12 @@ class Supervisor:
         self._watchdog = threading.Thread(target=self._watch, name="serve-supervisor", daemon=True)
         self._watchdog.start()
 
-    def close(self) -> None:
-        """The main thread has finished its shutdown: the watchdog ends and the hook is restored
-        (``run_serve`` returns; an in-process caller such as a test carries on)."""
+    def close(self, *, keep_deadline: bool = False) -> None:
+        """The main thread has finished its shutdown: the excepthook is restored and the watchdog ends,
+        unless ``keep_deadline`` and a stop has begun: then it stays until the deadline, which so
+        also covers the interpreter's exit (it waits for non-daemon threads, such as AnyIO's
+        workers stuck in a request), and ends the process if it is still there."""
+        self._keep_deadline = keep_deadline
         self._done.set()
         if self._previous_hook is not None and threading.excepthook == self._excepthook:
             threading.excepthook = self._previous_hook
@@ -242,7 +246,7 @@ class Supervisor:
 
     def _watch(self) -> None:
         while True:
-            if self._done.is_set():
+            if self._done.is_set() and (self.deadline_s is None or not self._keep_deadline):
                 return
             self.check()
             deadline = self.deadline_s

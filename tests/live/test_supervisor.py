@@ -141,3 +141,13 @@ def test_a_closed_supervisor_never_forces_an_exit() -> None:
     assert sup._watchdog is not None
     sup._watchdog.join(timeout=5.0)
     assert not sup._watchdog.is_alive() and exits == []  # the watchdog went quietly
+
+
+def test_a_kept_deadline_also_covers_what_happens_after_close() -> None:
+    """run_serve returns and the interpreter's exit then hangs (a non-daemon thread): still ended."""
+    sup, exits, err = _supervisor(stop_exit_s=0.05)
+    sup.start()
+    sup.request_stop(15)
+    sup.close(keep_deadline=True)
+    assert _until(lambda: exits == [1])
+    assert "did not stop in time after the stop signal" in err.getvalue()
