@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import socket
 import sys
@@ -83,9 +84,9 @@ def _error(message: str) -> int:
 def run_serve(args: argparse.Namespace) -> int:
     """Run the service until a signal or a failure; the exit status (0 stopped, 1 failed, 2 refused).
 
-    This is a process's entry point: once a stop has begun, the supervisor's deadline
-    (2 s after a failure, 10 s after a signal) also covers the interpreter's exit after
-    this returns, and ends the process if it is still there.
+    This is a process's entry point: after a failure it ends the process itself
+    (``os._exit``) once the orderly stop is done; after a signal the supervisor's
+    deadline (10 s) also covers the interpreter's exit after this returns.
     """
     problem = validate_network_args(args)
     if problem:
@@ -99,15 +100,24 @@ def run_serve(args: argparse.Namespace) -> int:
     old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     supervisor.start()
     try:
-        return _serve(args, supervisor)
+        code = _serve(args, supervisor)
     except Exception as e:  # an unexpected error anywhere in start-up or shutdown: one line, status 1
         log.debug("serve failed", exc_info=True)
         print(f"error: serve failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
-        return 1
+        code = 1
     finally:
         supervisor.close(keep_deadline=True)
         for s, h in old_handlers.items():
             signal.signal(s, h)
+    if supervisor.failure is not None:
+        # A part failed and the orderly stop is done (arm held, checkpoint saved, recording
+        # closed): end now. The interpreter's teardown of viser, FastAPI and numpy has nothing
+        # left to save and takes up to a second on a loaded machine, during which the
+        # supervisor's threads no longer run; the 2-s promise must not depend on it.
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        os._exit(code or 1)
+    return code
 
 
 def _serve(args: argparse.Namespace, supervisor: Supervisor) -> int:
