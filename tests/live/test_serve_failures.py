@@ -181,8 +181,7 @@ def test_a_signal_stops_a_start_up_that_hangs(tmp_path: Path, sig: int) -> None:
     """viser never gets ready (its start-up waits without a timeout): a signal still stops serve."""
     run = Run(tmp_path, "viser-start-hang")
     try:
-        run.wait_event("kill")
-        time.sleep(0.5)  # not waiting for a loop: giving the signal a moment inside the hung start-up
+        run.wait_event("kill")  # viser's server thread now hangs: start-up waits for it forever
         t_sig = time.monotonic()
         run.proc.send_signal(sig)
         rc, elapsed_s = run.wait_exit(t_sig, SIGNAL_EXIT_S)
