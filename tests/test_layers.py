@@ -2,7 +2,8 @@
 
 Layers, lowest first (README "How it is built"):
 
-0. ``core``: clocks, the settings field-table format; imports nothing of the project;
+0. ``core``: clocks, the settings field-table format; ``resources``: where the data
+   folders are; both import nothing of the project;
 1. ``learning``, ``control``, ``tasks``, ``arms``: the domain; each imports only ``core``;
 2. ``inputs``, ``emulators``: users and devices, built on the domain;
 3. ``session``: the one step, checkpoints, the recording format;
@@ -26,7 +27,7 @@ import pytest
 APP = Path(__file__).resolve().parent.parent / "app"
 
 LAYER = {
-    "core": 0,
+    "core": 0, "resources": 0,
     "learning": 1, "control": 1, "tasks": 1, "arms": 1,
     "inputs": 2, "emulators": 2,
     "session": 3,
@@ -83,9 +84,9 @@ def test_imports_only_go_down(path: Path) -> None:
 @pytest.mark.parametrize("path", [p for p in MODULES if LAYER[_package(p)] <= 1],
                          ids=lambda p: str(p.relative_to(APP)))
 def test_the_domain_packages_are_independent(path: Path) -> None:
-    """learning, control, tasks and arms import nothing of each other: only core."""
+    """learning, control, tasks and arms import nothing of each other: only the base layer."""
     src = _package(path)
-    bad = [dst for _, dst in _imports(path) if dst not in (src, "core")]
+    bad = [dst for _, dst in _imports(path) if dst not in (src, "core", "resources")]
     assert not bad, f"{path.relative_to(APP)} imports {bad}"
 
 

@@ -314,6 +314,23 @@ class ControlLoop:
         after a clean stop)."""
         return self._thread_error
 
+    @property
+    def alive(self) -> bool:
+        """For a supervisor: the thread runs, was never started, or was asked to stop
+        (False only when it ended on its own: it died)."""
+        t = self._thread
+        return t is None or t.ident is None or t.is_alive() or self._stop.is_set()
+
+    @property
+    def thread(self) -> threading.Thread | None:
+        """The loop thread (None before :meth:`start` and after :meth:`stop`)."""
+        return self._thread
+
+    def request_stop(self) -> None:
+        """Ask the thread to stop at its next step boundary without waiting for it
+        (:meth:`stop` joins it and closes everything)."""
+        self._stop.set()
+
     def start(self) -> None:
         if self.thread_alive:
             return
@@ -327,11 +344,13 @@ class ControlLoop:
             self._run()
         except BaseException as e:  # kept for thread_error; the arm is told to hold
             self._thread_error = e
-            log.exception("control loop thread died")
             try:
                 self.backend.hold()
             except Exception:
                 log.debug("hold after the loop died failed", exc_info=True)
+            # On to threading.excepthook: serve's supervisor names the cause in one line
+            # and stops the service; elsewhere Python prints the traceback as usual.
+            raise
 
     def _run(self) -> None:
         """The scheduler's loop on this thread until :meth:`stop` (``tick`` is looked up
