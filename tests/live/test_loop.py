@@ -175,8 +175,10 @@ def test_release_input_stops_a_streaming_client_at_once() -> None:
     loop.stop()
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")  # the thread dies on purpose
 def test_thread_alive_and_the_error_that_ended_it() -> None:
     loop = ControlLoop(LoopConfig(task="waypoints"))
+    assert loop.alive  # never started: nothing has died
     assert not loop.thread_alive and loop.thread_error is None
     loop.start()
     try:
@@ -190,7 +192,7 @@ def test_thread_alive_and_the_error_that_ended_it() -> None:
         loop.call(lambda: setattr(loop.session, "step", boom))
         if loop._thread is not None:
             loop._thread.join(timeout=5.0)
-        assert not loop.thread_alive
+        assert not loop.thread_alive and not loop.alive  # died: the supervisor sees it
         assert isinstance(loop.thread_error, RuntimeError) and "a bug in the step" in str(loop.thread_error)
         # The arm was told to hold when the thread died.
         assert not np.any(loop.backend.velocity_rad_s)  # type: ignore[attr-defined]
