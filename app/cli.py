@@ -1,4 +1,4 @@
-"""Command line: ``python -m app experiment ...`` and ``python -m app serve ...``."""
+"""Command line: ``python -m app experiment ...``, ``python -m app sweep ...`` and ``python -m app serve ...``."""
 
 from __future__ import annotations
 
@@ -51,6 +51,15 @@ def _replay_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     q.add_argument("session", type=Path)
     q.add_argument("--format", choices=("csv", "parquet"), default="csv")
     q.add_argument("--out", type=Path, required=True)
+
+
+def _sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    from app.sweep.cli import add_sweep_arguments
+
+    add_sweep_arguments(sub.add_parser(
+        "sweep", help="many headless experiments over a grid of settings (local pool or Ray), resumable",
+        description="Every cell is one headless experiment; results.csv/.parquet, summary.csv/.json and plots "
+        "go to --out. See docs/sweeps.md."))
 
 
 def _run_replay(args: argparse.Namespace) -> int:
@@ -167,6 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     _experiment_parser(sub)
     _replay_parser(sub)
+    _sweep_parser(sub)
     try:
         _serve_parser(sub)
     except ImportError:  # the live system is optional for headless use
@@ -178,6 +188,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run_replay(args)
     if args.command == "export":
         return _run_export(args)
+    if args.command == "sweep":
+        from app.sweep.cli import run_sweep_command
+
+        return run_sweep_command(args)
     if args.command == "serve":
         from app.live.serve import run_serve
 

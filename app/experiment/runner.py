@@ -40,6 +40,10 @@ class ExperimentConfig:
     """DPCC gain; None = the paper's value for the task kind."""
     rate_hz: float = 30.0
     gamma: float = 0.95
+    lambda_: float = 0.95
+    """Trace decay of True Online TD(lambda) (paper: 0.95)."""
+    alpha: float = 0.3
+    """Normalised step size (paper: 0.3)."""
     arm: str = "bento_arm"
     max_circuit_s: float = 240.0
     """A circuit taking longer than this ends the run (reported, not hidden)."""
@@ -52,6 +56,9 @@ class ExperimentConfig:
             raise ValueError("circuit counts must be >= 0")
         if self.train_circuits + self.dpcc_circuits == 0:
             raise ValueError("run at least one circuit")
+        # The learner's and the controller's own rules and messages, checked once here (k=None: the paper's).
+        LearnerSettings(gamma=(self.gamma,), lambda_=self.lambda_, alpha=self.alpha)
+        ControlSettings(rate_hz=self.rate_hz, **({} if self.k is None else {"k": self.k}))
 
 
 @dataclass
@@ -89,7 +96,7 @@ def run_experiment(
     backend.connect()
     k = cfg.k if cfg.k is not None else PAPER_K.get(task.kind, 0.1)
     control = ControlSettings(mode="tpc" if cfg.train_circuits > 0 else "dpcc", k=k, rate_hz=cfg.rate_hz)
-    learner = LearnerSettings(gamma=(cfg.gamma,))
+    learner = LearnerSettings(gamma=(cfg.gamma,), lambda_=cfg.lambda_, alpha=cfg.alpha)
     session = Session(backend, task, clock, control=control, learner=learner, features=FeatureConfig())
     user_cfg = replace(cfg.user, seed=cfg.seed)
     user = SimulatedUser(task, cfg.rate_hz, user_cfg)
