@@ -18,6 +18,7 @@ cells at a time, so "running" is exact and an interrupted sweep has nothing queu
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import queue
@@ -28,7 +29,7 @@ from typing import Any, Protocol
 from app.experiment.runner import ExperimentConfig
 from app.sweep._cell import run_cell
 
-__all__ = ["Engine", "LocalEngine", "RayEngine", "make_engine", "EngineError"]
+__all__ = ["Engine", "LocalEngine", "RayEngine", "make_engine", "EngineError", "start_local_ray"]
 
 Outcome = tuple[dict[str, Any] | None, BaseException | None]
 
@@ -92,6 +93,20 @@ class LocalEngine:
         self._pool.join()
 
 
+def start_local_ray(num_cpus: int) -> None:
+    """Start a local Ray instance whose workers import this very checkout of ``app``.
+
+    The workers inherit PYTHONPATH from this process, so the checkout's root goes first;
+    the object store is kept small (a cell's result is a few kB).
+    """
+    import ray
+
+    root = str(Path(__file__).resolve().parents[2])
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
+    ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=128 * 1024 * 1024,
+             logging_level=logging.WARNING)
+
+
 class RayEngine:
     """Cells as Ray tasks on a local instance (started here) or a cluster (``address``)."""
 
@@ -106,16 +121,10 @@ class RayEngine:
         self._owned = False
         if not ray.is_initialized():
             if address is None:
-                # Workers of a local instance import this very checkout of `app`.
-                root = str(Path(__file__).resolve().parents[2])
-                os.environ["PYTHONPATH"] = os.pathsep.join(
-                    p for p in (root, os.environ.get("PYTHONPATH")) if p)
-                ray.init(num_cpus=workers or os.cpu_count() or 1, include_dashboard=False,
-                         object_store_memory=128 * 1024 * 1024, log_to_driver=True,
-                         logging_level="WARNING")
+                start_local_ray(workers or os.cpu_count() or 1)
             else:
                 try:
-                    ray.init(address=address, logging_level="WARNING")
+                    ray.init(address=address, logging_level=logging.WARNING)
                 except (ConnectionError, ValueError, RuntimeError) as e:
                     raise EngineError(f"cannot join the Ray cluster at {address!r}: {e}") from None
             self._owned = True

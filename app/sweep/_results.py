@@ -55,12 +55,12 @@ def t975(df: int) -> float:
         raise ValueError("df must be >= 1")
     if df in _T975:
         return _T975[df]
-    known = sorted(_T975) + [math.inf]
-    for lo, hi in zip(known[:-1], known[1:], strict=True):
-        if lo < df < hi:
-            t_hi = 1.960 if hi == math.inf else _T975[hi]
-            w = (1 / lo - 1 / df) / (1 / lo - (0.0 if hi == math.inf else 1 / hi))
-            return _T975[lo] + w * (t_hi - _T975[lo])
+    # (1/df, t) pairs from the table's 30 down to 1/df = 0, where t is the normal 1.960.
+    known = [(1.0 / d, _T975[d]) for d in sorted(_T975) if d >= 30] + [(0.0, 1.960)]
+    x = 1.0 / df
+    for (x_lo, t_lo), (x_hi, t_hi) in zip(known[:-1], known[1:], strict=True):
+        if x_hi <= x <= x_lo:
+            return t_hi + (x - x_hi) / (x_lo - x_hi) * (t_lo - t_hi)
     return 1.960
 
 
@@ -78,9 +78,11 @@ def result_row(cell: Cell, doc: dict[str, Any]) -> dict[str, Any]:
                 row[f"{phase}_{measure}"] = v
     for m in _MEASURES:
         tpc, dpcc = row.get(f"tpc_{m}_mean"), row.get(f"dpcc_{m}_mean")
-        both = tpc is not None and dpcc is not None
-        row[f"{m}_change"] = dpcc - tpc if both else None
-        row[f"{m}_change_rel"] = dpcc / tpc - 1.0 if both and tpc != 0 else None
+        if tpc is None or dpcc is None:
+            row[f"{m}_change"] = row[f"{m}_change_rel"] = None
+            continue
+        row[f"{m}_change"] = dpcc - tpc
+        row[f"{m}_change_rel"] = dpcc / tpc - 1.0 if tpc != 0 else None
     for label, acc in (s.get("prediction_nrmse") or {}).items():
         joints = {j: v for j, v in (acc or {}).items() if j != "circuit"}
         row[f"nrmse_{label}"] = statistics.fmean(joints.values()) if joints else None
@@ -137,8 +139,8 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 def _write_parquet(path: Path, rows: list[dict[str, Any]]) -> bool:
     """Write ``rows`` as Parquet; False (nothing written) when pyarrow is not installed."""
     try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # type: ignore[import-untyped]
+        import pyarrow.parquet as pq  # type: ignore[import-untyped]
     except ImportError:
         return False
     cols = list(rows[0]) if rows else []

@@ -1,0 +1,49 @@
+"""A sweep killed mid-way (SIGKILL to its whole process group) resumes: the stored cells are
+skipped, the rest run, and the table is the one an uninterrupted sweep gives."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from sweep_support import read_rows, run_cli, without_timing
+
+ROOT = Path(__file__).resolve().parents[2]
+ARGV = ["sweep", "--task", "maze", "--grid", "k=0.05,0.1", "--seeds", "2", "--train-circuits", "1",
+        "--dpcc-circuits", "1", "--workers", "1"]
+
+
+def test_resume_after_a_kill(tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "app", *ARGV, "--out", str(out), "--no-figures"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not list((out / "cells").glob("*.json")):
+            assert proc.poll() is None, "the sweep ended before a cell was stored"
+            assert time.monotonic() < deadline, "no cell stored within 240 s"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its pool, as a crash or an OOM kill would
+        proc.wait()
+    stored = len(list((out / "cells").glob("*.json")))
+    assert 1 <= stored < 4
+    assert not (out / "results.csv").exists()
+
+    code, stdout, _ = run_cli([*ARGV, "--out", str(out), "--json"])
+    assert code == 0
+    doc = json.loads(stdout)
+    assert (doc["skipped"], doc["ran"], doc["cells"]) == (stored, 4 - stored, 4)
+    assert len(list((out / "cells").glob("*.json"))) == 4
+    assert not list((out / "cells").glob(".tmp-*"))
+    assert (out / "bars.png").exists()  # one axis: bars with intervals
+
+    fresh = tmp_path / "fresh"
+    code, _, _ = run_cli([*ARGV, "--out", str(fresh), "--no-figures"])
+    assert code == 0
+    assert without_timing(read_rows(out / "results.csv")) == without_timing(read_rows(fresh / "results.csv"))
