@@ -6,9 +6,9 @@ each with its outcome or the exception it raised), ``cancel()`` (stop running ce
 once) and ``close()``. The driver (:mod:`app.sweep._runner`) submits at most ``slots``
 cells at a time, so "running" is exact and an interrupted sweep has nothing queued.
 
-- ``local``: :class:`multiprocessing.pool.Pool` in a ``forkserver`` context (``spawn``
-  where there is no forkserver): fresh interpreters, no state inherited from the driver,
-  workers ignore Ctrl-C (the driver handles it and terminates them).
+- ``local``: a process pool in a ``forkserver`` context (``spawn`` where there is no
+  forkserver): fresh interpreters, no state inherited from the driver; workers ignore
+  Ctrl-C (the driver handles it and terminates them).
 - ``ray``: each cell a Ray task (``num_cpus=1``). Without ``address`` a local Ray instance
   is started with ``num_cpus = workers`` (and stopped at the end); with ``address`` the
   sweep joins that cluster, whose nodes must have the same ``dpcc-arm`` installed. If Ray
@@ -21,8 +21,8 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
-import queue
 import signal
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -53,7 +53,11 @@ def _ignore_sigint() -> None:
 
 
 class LocalEngine:
-    """A pool of ``workers`` processes on this machine."""
+    """A pool of ``workers`` processes on this machine (:class:`~concurrent.futures.ProcessPoolExecutor`).
+
+    A worker that dies (e.g. killed for memory) fails the cells in flight with
+    ``BrokenProcessPool`` instead of hanging the sweep; they are reported and a rerun retries them.
+    """
 
     name = "local"
 
@@ -61,36 +65,31 @@ class LocalEngine:
         self.slots = max(1, workers or os.cpu_count() or 1)
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-        self._pool = ctx.Pool(self.slots, initializer=_ignore_sigint)
-        self._done: queue.Queue[tuple[int, Outcome]] = queue.Queue()
-        self._next = 0
+        self._pool = ProcessPoolExecutor(self.slots, mp_context=ctx, initializer=_ignore_sigint)
 
-    def submit(self, cfg: ExperimentConfig) -> int:
-        handle = self._next
-        self._next += 1
-        self._pool.apply_async(
-            run_cell, (cfg,),
-            callback=lambda r: self._done.put((handle, (r, None))),
-            error_callback=lambda e: self._done.put((handle, (None, e))),
-        )
-        return handle
+    def submit(self, cfg: ExperimentConfig) -> Future[dict[str, Any]]:
+        return self._pool.submit(run_cell, cfg)
 
     def wait(self, handles: list[Any], timeout_s: float) -> list[tuple[Any, Outcome]]:
+        done, _ = wait(handles, timeout=timeout_s, return_when=FIRST_COMPLETED)
         out: list[tuple[Any, Outcome]] = []
-        try:
-            out.append(self._done.get(timeout=timeout_s))
-            while True:
-                out.append(self._done.get_nowait())
-        except queue.Empty:
-            pass
+        for f in done:
+            error = f.exception()
+            out.append((f, (None, error) if error is not None else (f.result(), None)))
         return out
 
     def cancel(self) -> None:
-        self._pool.terminate()
+        """Stop the running cells now (workers ignore SIGINT, so the driver ends them)."""
+        terminate = getattr(self._pool, "terminate_workers", None)  # Python >= 3.14
+        if terminate is not None:
+            terminate()
+            return
+        for proc in list(getattr(self._pool, "_processes", {}).values()):
+            proc.terminate()
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
     def close(self) -> None:
-        self._pool.close()
-        self._pool.join()
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 def start_local_ray(num_cpus: int) -> None:
