@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+from app.sweep._cell import CellStore
 from app.sweep._engines import make_engine
 from app.sweep._grid import Cell
 from app.sweep._plots import plot_sweep
@@ -27,6 +28,25 @@ class SweepOutcome:
     meta: dict[str, Any]
     """summary.json without the combinations."""
     paths: dict[str, Path]
+
+
+class _Idle:
+    """The engine of a sweep whose cells are all stored: never asked to run anything."""
+
+    name = "idle"
+    slots = 1
+
+    def submit(self, cfg: Any) -> Any:
+        raise AssertionError("an idle engine runs nothing")
+
+    def wait(self, handles: list[Any], timeout_s: float) -> list[Any]:
+        return []
+
+    def cancel(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
 
 
 def engine_overhead(run: SweepRun) -> dict[str, float] | None:
@@ -52,12 +72,17 @@ def sweep(cells: list[Cell], out_dir: Path, *, grid: dict[str, list[Any]], engin
     :class:`app.sweep._runner.SweepInterrupted` on Ctrl-C (finished cells stay stored).
     """
     log = log if log is not None else sys.stderr
-    eng = make_engine(engine, workers=workers, address=address)
-    try:
-        run = run_cells(cells, out_dir, eng, progress=progress, log=log)
-        slots = eng.slots
-    finally:
-        eng.close()
+    store = CellStore(out_dir)
+    if all(store.load(c) is not None for c in cells):  # nothing to run: start no engine (no Ray)
+        run = run_cells(cells, out_dir, _Idle(), progress=progress, log=log)
+        slots = 0
+    else:
+        eng = make_engine(engine, workers=workers, address=address)
+        try:
+            run = run_cells(cells, out_dir, eng, progress=progress, log=log)
+            slots = eng.slots
+        finally:
+            eng.close()
     rows = rows_of(cells, run.docs)
     names = list(grid)
     summary = summarize_rows(rows, names)

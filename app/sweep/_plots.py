@@ -5,7 +5,7 @@ Each figure has one panel per measure in :data:`PANELS`: the DPCC phase's toggle
 wall contacts per circuit, the first two also as change against the TPC phase of the same
 run, and the prediction error at the end of training (which the DPCC gain cannot change but
 gamma can). A heatmap cell shows the mean over seeds and, below it, the half width of the
-95% interval.
+95% interval; the change panels are blue where DPCC beats TPC and red where it is worse.
 """
 
 from __future__ import annotations
@@ -70,6 +70,7 @@ def plot_sweep(summary: list[dict[str, Any]], grid: dict[str, list[Any]], out_di
 
 def _heatmap(plt: Any, groups: list[dict[str, Any]], grid: dict[str, list[Any]], task: str) -> Any:
     import numpy as np
+    from matplotlib.colors import TwoSlopeNorm
 
     (xn, xs), (yn, ys) = ((n, sorted(v)) for n, v in grid.items())
     fig, axes = plt.subplots(2, 3, figsize=(14, 8.2), constrained_layout=True)
@@ -87,8 +88,10 @@ def _heatmap(plt: Any, groups: list[dict[str, Any]], grid: dict[str, list[Any]],
         finite = mean[np.isfinite(mean)]
         kw: dict[str, Any] = {}
         if figname in _PERCENT and finite.size:
-            lim = float(np.max(np.abs(finite))) or 1.0
-            kw = {"vmin": -lim, "vmax": lim}
+            # Blue = better than TPC, red = worse, each side on its own scale: one +300% cell
+            # must not wash out the -40% ones.
+            kw = {"norm": TwoSlopeNorm(vcenter=0.0, vmin=min(float(finite.min()), -1.0),
+                                       vmax=max(float(finite.max()), 1.0))}
         im = ax.imshow(mean, origin="lower", aspect="auto", cmap=cmap, **kw)
         fig.colorbar(im, ax=ax, shrink=0.85)
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])

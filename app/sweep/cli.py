@@ -109,7 +109,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         print_summary(outcome.summary, list(grid))
         over = outcome.meta.get("engine_overhead")
         print(f"{len(cells)} cells: {run.ran} run now, {run.skipped} already done, {len(run.failures)} failed; "
-              f"{run.wall_s:.1f} s on {outcome.meta['workers']} {args.engine} workers")
+              f"{run.wall_s:.1f} s" + (f" on {outcome.meta['workers']} {args.engine} workers" if run.ran else ""))
         if over:
             print(f"engine overhead per cell: median {over['overhead_s'] * 1000:.0f} ms "
                   f"({over['fraction']:.1%} of the median cell, {over['cell_time_s']:.2f} s)")
