@@ -8,7 +8,9 @@ machine whose speed drifts is compared within a round. Each run starts in an emp
 folder. Prints per run: wall time of the cells (engine start excluded) and with it, the
 median cell time in the worker, and the engine's median overhead per cell (the driver's
 round trip from submit to stored result, minus the cell's time in the worker); then the
-speed-ups and Ray's overhead as a fraction of a cell, medians over rounds.
+speed-ups and Ray's overhead as a fraction of a cell, medians over rounds. A cell's CPU time
+well below its wall time means the workers waited for a core (a shared machine): then the
+speed-ups measure the machine's load, the overhead per cell still measures the engine.
 """
 
 from __future__ import annotations
@@ -47,10 +49,10 @@ def main() -> None:
                 total_s = time.perf_counter() - t0
             over = engine_overhead(out.run) or {}
             r = {"total_s": total_s, "cells_s": out.run.wall_s, "cell_s": over.get("cell_time_s", float("nan")),
-                 "overhead_s": over.get("overhead_s", float("nan"))}
+                 "cpu_s": over.get("cell_cpu_s", float("nan")), "overhead_s": over.get("overhead_s", float("nan"))}
             results[(engine, workers)].append(r)
             print(f"round {rnd + 1} {engine:>5} x{workers}: cells {r['cells_s']:7.1f} s (with engine start "
-                  f"{r['total_s']:7.1f} s), median cell {r['cell_s']:.2f} s, overhead/cell "
+                  f"{r['total_s']:7.1f} s), median cell {r['cell_s']:.2f} s (CPU {r['cpu_s']:.2f} s), overhead/cell "
                   f"{r['overhead_s'] * 1000:6.0f} ms", flush=True)
 
     def med(key: tuple[str, int], field: str) -> float:

@@ -51,14 +51,16 @@ class _Idle:
 
 def engine_overhead(run: SweepRun) -> dict[str, float] | None:
     """Median per-cell overhead of the engine among the cells run now: the driver's round trip
-    (submit to stored result) minus the time the cell spent in its worker."""
-    docs = [run.docs[i] for i in run.ran_now]
-    pairs = [(d["roundtrip_s"], d["cell_time_s"]) for d in docs if d is not None]
-    if not pairs:
+    (submit to stored result) minus the time the cell spent in its worker; with the median cell
+    time and CPU time (a CPU time well below the cell time: the workers waited for a core)."""
+    docs = [d for d in (run.docs[i] for i in run.ran_now) if d is not None]
+    if not docs:
         return None
-    over = statistics.median(r - c for r, c in pairs)
-    cell = statistics.median(c for _, c in pairs)
-    return {"overhead_s": over, "cell_time_s": cell, "fraction": over / cell if cell > 0 else float("nan")}
+    over = statistics.median(d["roundtrip_s"] - d["cell_time_s"] for d in docs)
+    cell = statistics.median(d["cell_time_s"] for d in docs)
+    cpu = statistics.median(d.get("cell_cpu_s", float("nan")) for d in docs)
+    return {"overhead_s": over, "cell_time_s": cell, "cell_cpu_s": cpu,
+            "fraction": over / cell if cell > 0 else float("nan")}
 
 
 def sweep(cells: list[Cell], out_dir: Path, *, grid: dict[str, list[Any]], engine: str = "local",

@@ -30,13 +30,14 @@ __all__ = ["run_cell", "cell_key", "CellStore"]
 
 
 def run_cell(cfg: ExperimentConfig) -> dict[str, Any]:
-    """Run one headless experiment; return ``{"summary": ..., "cell_time_s": ...}``.
+    """Run one headless experiment; return ``{"summary": ..., "cell_time_s": ..., "cell_cpu_s": ...}``.
 
     The summary is the experiment CLI's (``summarize`` + ``prediction_nrmse`` +
     ``wall_time_s``); ``cell_time_s`` is the whole call in the worker (run, summary,
-    accuracy), the part of a cell's time that is not the engine's overhead.
+    accuracy), the part of a cell's time that is not the engine's overhead; ``cell_cpu_s`` the
+    CPU time of that call (below ``cell_time_s`` when the worker waited for a core).
     """
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     from app.experiment.outputs import prediction_accuracy, step_columns
     from app.experiment.runner import run_experiment, summarize
 
@@ -44,7 +45,7 @@ def run_cell(cfg: ExperimentConfig) -> dict[str, Any]:
     summary = summarize(result)
     summary["prediction_nrmse"] = prediction_accuracy(result, step_columns(result))
     summary["wall_time_s"] = round(result.wall_time_s, 3)
-    return {"summary": summary, "cell_time_s": time.perf_counter() - t0}
+    return {"summary": summary, "cell_time_s": time.perf_counter() - t0, "cell_cpu_s": time.process_time() - cpu0}
 
 
 def config_dict(cfg: ExperimentConfig) -> dict[str, Any]:
@@ -88,6 +89,7 @@ class CellStore:
             "config": config_dict(cell.config),
             "summary": outcome["summary"],
             "cell_time_s": round(float(outcome["cell_time_s"]), 4),
+            "cell_cpu_s": round(float(outcome.get("cell_cpu_s", float("nan"))), 4),
             "roundtrip_s": round(roundtrip_s, 4),
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         }
