@@ -58,7 +58,10 @@ class ExperimentConfig:
             raise ValueError("run at least one circuit")
         # The learner's and the controller's own rules and messages, checked once here (k=None: the paper's).
         LearnerSettings(gamma=(self.gamma,), lambda_=self.lambda_, alpha=self.alpha)
-        ControlSettings(rate_hz=self.rate_hz) if self.k is None else ControlSettings(rate_hz=self.rate_hz, k=self.k)
+        if self.k is None:
+            ControlSettings(rate_hz=self.rate_hz)
+        else:
+            ControlSettings(rate_hz=self.rate_hz, k=self.k)
 
 
 @dataclass
