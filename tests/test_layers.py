@@ -8,6 +8,7 @@ Layers, lowest first (README "How it is built"):
 2. ``inputs``, ``emulators``: users and devices, built on the domain;
 3. ``session``: the one step, checkpoints, the recording format;
 4. ``experiment``: headless runs, replay and export;
+   ``sweep``: many experiments over a grid of settings (beside ``live``: neither imports the other);
 5. ``live``: the real-time loop, API, dashboard, serve;
 6. ``cli`` and ``__main__``.
 
@@ -32,6 +33,7 @@ LAYER = {
     "inputs": 2, "emulators": 2,
     "session": 3,
     "experiment": 4,
+    "sweep": 5,
     "live": 5,
     "cli": 6, "__main__": 6,
     "__init__": 0,  # the package root (app/__init__.py): empty, imported for its location
