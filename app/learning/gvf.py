@@ -17,7 +17,7 @@ feature vector ``phi``):
 
 and the prediction is ``P_{t+1} = w_{t+1}^T phi_{t+1}``.
 
-Implementation notes (numpy only, no I/O):
+Implementation notes (no I/O; numpy, plus numba kernels where installed):
 
 * ``phi`` is binary and given by its active indices, so ``w^T phi`` is a sum of
   rows and the ``phi`` terms of (3)-(4) touch only active rows.
@@ -28,32 +28,92 @@ Implementation notes (numpy only, no I/O):
   are kept as ``w = W + acc E`` with a per-GVF accumulator: adding
   ``delta_t e_t = (delta_t scale) E`` is ``acc += delta_t scale``, and a trace
   increment ``E[phi_t] += inc`` is matched by ``W[phi_t] -= acc inc`` so that
-  ``w`` does not move. A step then touches only the active columns: two gathers
-  and one scatter of ``(2 n_gvfs, n_active)``, whatever ``n_features``.
+  ``w`` does not move. A step then touches only the active rows, whatever
+  ``n_features``.
+* Layout: one ``(n_features, 2 n_gvfs)`` row-major array ``[W | E]``
+  (:mod:`app.learning._totd_layout`). The rows of the active features are
+  contiguous, so a step is a gather of the active rows, a little per-GVF
+  arithmetic and a read-modify-write of the same rows: the memory traffic a
+  step cannot avoid. (The earlier GVF-major layout read scattered columns: 6-26x
+  that floor at 600-6,000 GVFs.) The prediction ``w_{t+1}^T phi_{t+1}`` comes
+  from the sums already gathered plus the step's column times the overlap
+  ``|phi_t & phi_{t+1}|``, not from a third pass.
 * Before the scale falls below ``1e-3`` (every ~67 steps at the paper's
   gamma lambda = 0.9025) it is *folded*: ``W += acc E``, ``E *= scale``,
-  ``acc = 0``, ``scale = 1`` (a few dense passes, amortised) and trace entries
-  below ``1e-30`` are zeroed, so traces never decay into subnormal floats
-  (which made a 32-GVF decay 17x slower in ``shared/notes/measured.md``).
-  Bounding the scale keeps ``W`` and ``E`` within ~1e3 of ``w`` and ``e``:
-  rounding stays near 1e-13 of the weights.
-* With a few GVFs (the paper's two) numpy's per-call cost dominates the
-  per-GVF arithmetic, so steps without a fold do it on plain floats; the
-  array path does the same operations for many GVFs and on fold steps.
+  ``acc = 0``, ``scale = 1``, and trace entries below ``1e-30`` are zeroed, so
+  traces never decay into subnormal floats (which made a 32-GVF decay 17x
+  slower in our measurements). A fold visits only the features whose trace may
+  be nonzero (marked when active, unmarked when their trace is all zero), so a
+  larger feature memory costs nothing per step. Bounding the scale keeps ``W``
+  and ``E`` within ~1e3 of ``w`` and ``e``: rounding stays near 1e-13 of the weights.
+* Backends: ``"numba"`` runs a step as one compiled kernel
+  (:mod:`app.learning._totd_numba`); ``"numpy"`` does the same operations with
+  preallocated buffers and ``out=`` arguments (and, for a few GVFs, the per-GVF
+  arithmetic on plain floats). ``"auto"`` (the default) takes numba when it is
+  installed and numpy otherwise; the environment variable
+  ``DPCC_LEARNER_BACKEND=numpy|numba`` overrides ``"auto"``. Both paths share
+  one state, so the backend can be switched between steps; they agree to
+  rounding (tested against each other and against the dense equations).
 """
 
 from __future__ import annotations
 
+import os
+from types import ModuleType
+from typing import Literal
+
 import numpy as np
 
-__all__ = ["TrueOnlineTD", "ideal_outcome", "nrmse", "gamma_for_horizon"]
+from app.learning import _totd_numpy
+from app.learning._totd_layout import (
+    ACC, DELTA, FOLD_EVERY, GAMMA, GL, HAS_V_OLD, N_INTS, N_VEC_ROWS, SCALE, SINCE_FOLD, V_OLD,
+)
 
+__all__ = ["TrueOnlineTD", "ideal_outcome", "nrmse", "gamma_for_horizon", "Backend", "numba_available"]
+
+Backend = Literal["auto", "numpy", "numba"]
 _FOLD_BELOW = 1e-3
 """Fold the trace scale into the stored trace before it falls below this: keeps
 ``W`` and ``E`` within ~1e3 of ``w`` and ``e``, so rounding stays ~1e-13."""
-_ZERO_BELOW = 1e-30
 _FEW_GVFS = 4
-"""Up to this many GVFs, a step's per-GVF arithmetic runs on plain floats."""
+"""Up to this many GVFs, the numpy path does a step's per-GVF arithmetic on plain floats."""
+_ENV_BACKEND = "DPCC_LEARNER_BACKEND"
+_numba_module: ModuleType | None | bool = False  # False: not tried yet
+
+
+def _numba_kernels() -> ModuleType | None:
+    """The compiled kernels, or None when numba is not installed (imported once)."""
+    global _numba_module
+    if _numba_module is False:
+        try:
+            from app.learning import _totd_numba
+        except ImportError:
+            _numba_module = None
+        else:
+            _numba_module = _totd_numba
+    return _numba_module  # type: ignore[return-value]
+
+
+def numba_available() -> bool:
+    """True when the compiled kernels can be used (numba installed)."""
+    return _numba_kernels() is not None
+
+
+def resolve_backend(backend: str = "auto") -> Literal["numpy", "numba"]:
+    """``"auto"`` -> ``$DPCC_LEARNER_BACKEND`` if set, else numba when installed, else numpy.
+    Asking for ``"numba"`` explicitly without numba installed is an error."""
+    if backend == "auto":
+        backend = os.environ.get(_ENV_BACKEND, "auto").strip().lower() or "auto"
+        if backend == "auto":
+            return "numba" if numba_available() else "numpy"
+    if backend == "numpy":
+        return "numpy"
+    if backend == "numba":
+        if not numba_available():
+            raise ImportError("learner backend 'numba' asked for, but numba is not installed "
+                              "(pip install numba, or use backend='numpy')")
+        return "numba"
+    raise ValueError(f"unknown learner backend {backend!r}; known: auto, numpy, numba")
 
 
 def gamma_for_horizon(steps: float) -> float:
@@ -74,6 +134,8 @@ class TrueOnlineTD:
         gamma: discount in [0, 1), a float or one per GVF.
         w0: initial weights, shape ``(n_features, n_gvfs)`` (the paper: the
             joint's minimum angle divided by the number of active features).
+        backend: ``"auto"`` (numba if installed, else numpy; see the module
+            docstring), ``"numpy"`` or ``"numba"``.
     """
 
     def __init__(
@@ -84,6 +146,8 @@ class TrueOnlineTD:
         lam: float,
         gamma: float | np.ndarray,
         w0: np.ndarray | None = None,
+        *,
+        backend: Backend = "auto",
     ) -> None:
         self.n_features = int(n_features)
         self.n_gvfs = int(n_gvfs)
@@ -92,31 +156,36 @@ class TrueOnlineTD:
         self.gamma = np.broadcast_to(np.asarray(gamma, dtype=np.float64), (self.n_gvfs,)).copy()
         self._check()
         g = self.n_gvfs
-        # One (2 n_gvfs, n_features) array: rows [0, g) the base weights W, rows
-        # [g, 2g) the scaled trace E, so one gather reads both on the active
-        # features. Stored GVF-major: numpy's loops run along the long feature axis.
-        self._m = np.zeros((2 * g, self.n_features))
-        self._W = self._m[:g]
-        self._E = self._m[g:]
+        self._m = np.zeros((self.n_features, 2 * g))  # [W | E], see _totd_layout
         if w0 is not None:
-            self._W[...] = np.asarray(w0, dtype=np.float64).reshape(self.n_features, g).T
-        self._acc = np.zeros(g)
-        self._scale = np.ones(g)
-        self._ones = np.ones(self.n_features)
-        self._since_fold = 0
+            self._m[:, :g] = np.asarray(w0, dtype=np.float64).reshape(self.n_features, g)
+        self._vec = np.zeros((N_VEC_ROWS, g))
+        self._vec[SCALE] = 1.0
+        self._ints = np.zeros(N_INTS, dtype=np.int64)
+        self._marks = np.zeros((2, self.n_features), dtype=np.uint8)
+        self._rows = np.empty((0, 2 * g))
+        """Gather buffer of the numpy path (grown to the largest active set seen)."""
+        self.backend = backend
         self._schedule()
-        self.v_old: np.ndarray | None = None
-        self.delta = np.zeros(g)
-        """TD error of the last update (eq. 2), one per GVF."""
+
+    @property
+    def backend(self) -> Literal["numpy", "numba"]:
+        """The path the steps take; may be switched between steps (the state is shared)."""
+        return self._backend
+
+    @backend.setter
+    def backend(self, value: str) -> None:
+        self._backend = resolve_backend(value)
+        self._nb = _numba_kernels() if self._backend == "numba" else None
 
     def _schedule(self) -> None:
         """Precompute gamma*lambda and how many decays the scale may take before a fold."""
-        self._gl = self.gamma * self.lam
-        self._gl_f = self._gl.tolist()
-        self._gamma_f = self.gamma.tolist()
-        g = float(self._gl.min())
+        gl = self.gamma * self.lam
+        self._vec[GAMMA] = self.gamma
+        self._vec[GL] = gl
+        g = float(gl.min())
         # The largest k with g**k >= _FOLD_BELOW (0 when g == 0: fold every step).
-        self._fold_every = 0 if g <= 0.0 else int(np.log(_FOLD_BELOW) / np.log(g))
+        self._ints[FOLD_EVERY] = 0 if g <= 0.0 else int(np.log(_FOLD_BELOW) / np.log(g))
 
     def _check(self) -> None:
         if not (self.alpha > 0 and np.isfinite(self.alpha)):
@@ -150,30 +219,50 @@ class TrueOnlineTD:
     def w(self) -> np.ndarray:
         """The weights ``w_t``, shape ``(n_features, n_gvfs)``: a writable view, valid
         until the next :meth:`update` (reading it adds the deferred ``delta e`` terms
-        into ``W``: one dense pass)."""
+        into ``W``: one pass over the features with a live trace)."""
         self._materialize()
-        return self._W.T
+        return self._m[:, : self.n_gvfs]
 
     @property
     def e(self) -> np.ndarray:
         """The eligibility trace ``e_t`` of eq. 3, shape ``(n_features, n_gvfs)`` (a copy)."""
-        return (self._E * self._scale[:, None]).T
+        return self._m[:, self.n_gvfs :] * self._vec[SCALE]
+
+    @property
+    def delta(self) -> np.ndarray:
+        """TD error of the last update (eq. 2), one per GVF (a copy)."""
+        return self._vec[DELTA].copy()
+
+    @property
+    def v_old(self) -> np.ndarray | None:
+        """``w_{t-1}^T phi_t`` for the next update (None at the start of a stream; a copy)."""
+        return self._vec[V_OLD].copy() if self._ints[HAS_V_OLD] else None
 
     def reset_traces(self) -> None:
         """Zero the traces and forget ``w_{t-1}^T phi_t`` (start of a new stream)."""
         self._materialize()
-        self._E.fill(0.0)
-        self._scale.fill(1.0)
-        self._since_fold = 0
-        self.v_old = None
+        self._m[:, self.n_gvfs :] = 0.0
+        self._marks[0].fill(0)
+        self._vec[SCALE] = 1.0
+        self._ints[SINCE_FOLD] = 0
+        self._ints[HAS_V_OLD] = 0
 
-    def predict(self, active: np.ndarray, *, assume_unique: bool = False) -> np.ndarray:
+    def _rows_for(self, n: int) -> np.ndarray:
+        if self._rows.shape[0] < n:
+            self._rows = np.empty((max(n, 2 * self._rows.shape[0]), 2 * self.n_gvfs))
+        return self._rows
+
+    def predict(self, active: np.ndarray, *, assume_unique: bool = False,
+                out: np.ndarray | None = None) -> np.ndarray:
         """``w^T phi`` for the binary ``phi`` whose ones are at ``active`` (duplicates count once)."""
-        if not assume_unique:
-            active = np.unique(active)
-        g = self.n_gvfs
-        s = np.dot(self._m.take(active, axis=1), self._ones[: active.size])
-        return s[:g] + self._acc * s[g:]
+        active = np.unique(active) if not assume_unique else active
+        if out is None:
+            out = np.empty(self.n_gvfs)
+        if self._nb is not None:
+            self._nb.predict(self._m, self._vec, active, out)
+        else:
+            _totd_numpy.predict(self._m, self._vec, active, out, self._rows_for(active.shape[0]))
+        return out
 
     def update(
         self,
@@ -182,113 +271,53 @@ class TrueOnlineTD:
         active_next: np.ndarray,
         *,
         assume_unique: bool = False,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
         """One step of eqs. 2-4 from ``phi_t`` to ``phi_{t+1}``.
 
         Args:
-            active: indices of the ones of ``phi_t`` (a set: duplicates count once).
+            active: indices of the ones of ``phi_t`` (a set: duplicates count once),
+                each in ``[0, n_features)``.
             cumulant: ``c_{t+1}``, shape ``(n_gvfs,)``.
             active_next: indices of the ones of ``phi_{t+1}``.
             assume_unique: skip de-duplication when the caller guarantees it.
+            out: where to write the predictions (a new array if None).
 
         Returns:
             The predictions ``P_{t+1} = w_{t+1}^T phi_{t+1}``, shape ``(n_gvfs,)``.
         """
+        same = active_next is active  # the arm at rest: the feature cache hands back the same array
         if not assume_unique:
             active = np.unique(active)
-            active_next = np.unique(active_next)
-        if self.n_gvfs <= _FEW_GVFS and self._since_fold < self._fold_every:
-            return self._update_few(active, cumulant, active_next)
-        m, g, ones = self._m, self.n_gvfs, self._ones
-        acc = self._acc
-
-        m_a = m.take(active, axis=1)  # W and E on phi_t, (2g, n_active)
-        s = np.dot(m_a, ones[: m_a.shape[1]])  # row sums (a dot beats add.reduce here)
-        s_next = s if active_next is active else np.dot(m.take(active_next, axis=1), ones[: active_next.size])
-        e_phi = s[g:]  # E^T phi_t (times scale: e_{t-1}^T phi_t)
-        v = s[:g] + acc * e_phi  # w_t^T phi_t
-        v_next = s_next[:g] + acc * s_next[g:]  # w_t^T phi_{t+1}
-        v_old = v if self.v_old is None else self.v_old  # w_{t-1}^T phi_t
-        delta = cumulant + self.gamma * v_next - v_old  # (2)
-
-        # (3) e_t = gl e_{t-1} + alpha (1 - gl e_{t-1}^T phi_t) phi_t. The decay goes
-        # into the scale, unless the scale would fall below _FOLD_BELOW: then fold.
-        gl = self._gl
-        e_phi = e_phi * self._scale
-        if self._since_fold < self._fold_every:
-            self._scale *= gl
-            self._since_fold += 1
+            active_next = active if same else np.unique(active_next)
+        c = np.asarray(cumulant, dtype=np.float64)
+        if out is None:
+            out = np.empty(self.n_gvfs)
+        nb = self._nb
+        if nb is not None:
+            nb.step(self._m, self._vec, self._ints, self._marks, active, active_next, c,
+                    self.alpha, same, out)
+            return out
+        if c.shape != (self.n_gvfs,):
+            raise ValueError(f"cumulant of shape {c.shape}, expected ({self.n_gvfs},)")
+        if self.n_gvfs <= _FEW_GVFS and self._ints[SINCE_FOLD] < self._ints[FOLD_EVERY]:
+            _totd_numpy.step_few(self._m, self._vec, self._ints, self._marks, active, active_next, c,
+                                 self.alpha, same, out)
         else:
-            self._fold(decay=gl)
-            m_a = m.take(active, axis=1)
-        scale = self._scale
-        inc = self.alpha * (1.0 - gl * e_phi) / scale  # E[phi_t] += inc
-        # (4) w_{t+1} = w_t + delta e_t + alpha (v_old - v) phi_t. The phi term goes
-        # into W; so does -acc * inc, which keeps w = W + acc E unchanged by the trace
-        # increment; delta e_t = (delta scale) E is deferred into acc.
-        col = np.concatenate((self.alpha * (v_old - v) - acc * inc, inc))
-        m[:, active] = m_a + col[:, None]
-        acc += delta * scale
-
-        self.v_old = v_next
-        self.delta = delta
-        s = np.dot(m.take(active_next, axis=1), ones[: active_next.size])
-        return s[:g] + acc * s[g:]
-
-    def _update_few(self, active: np.ndarray, cumulant: np.ndarray, active_next: np.ndarray) -> np.ndarray:
-        """:meth:`update` for a few GVFs on a step without a fold: the same equations,
-        with the per-GVF arithmetic on plain floats (numpy's per-call cost dominates
-        at this size; the results are the same IEEE operations)."""
-        m, g, ones = self._m, self.n_gvfs, self._ones
-        m_a = m.take(active, axis=1)
-        s = np.dot(m_a, ones[: m_a.shape[1]]).tolist()
-        # The same features again (the arm at rest: the feature cache hands back the
-        # same array) need no second gather.
-        sn = s if active_next is active else np.dot(m.take(active_next, axis=1), ones[: active_next.size]).tolist()
-        acc, scale = self._acc.tolist(), self._scale.tolist()
-        v_olds = None if self.v_old is None else self.v_old.tolist()
-        alpha = self.alpha
-        col_w, col_e, v_nexts, deltas, new_acc, new_scale = [], [], [], [], [], []
-        for j, (c, gam, gl) in enumerate(zip(cumulant.tolist(), self._gamma_f, self._gl_f)):
-            a = acc[j]
-            v = s[j] + a * s[g + j]  # w_t^T phi_t
-            v_next = sn[j] + a * sn[g + j]  # w_t^T phi_{t+1}
-            v_old = v if v_olds is None else v_olds[j]
-            delta = c + gam * v_next - v_old  # (2)
-            e_phi = s[g + j] * scale[j]
-            sc = scale[j] * gl
-            inc = alpha * (1.0 - gl * e_phi) / sc  # (3)
-            col_w.append(alpha * (v_old - v) - a * inc)  # (4), phi term and compensation
-            col_e.append(inc)
-            new_acc.append(a + delta * sc)  # (4), delta e_t
-            new_scale.append(sc)
-            v_nexts.append(v_next)
-            deltas.append(delta)
-        self._since_fold += 1
-        m[:, active] = m_a + np.array(col_w + col_e)[:, None]
-        self._acc[:] = new_acc
-        self._scale[:] = new_scale
-        self.v_old = np.array(v_nexts)
-        self.delta = np.array(deltas)
-        p = np.dot(m.take(active_next, axis=1), ones[: active_next.size]).tolist()
-        return np.array([p[j] + new_acc[j] * p[g + j] for j in range(g)])
+            rows = self._rows_for(max(active.shape[0], active_next.shape[0]))
+            _totd_numpy.step(self._m, self._vec, self._ints, self._marks, active, active_next, c,
+                             self.alpha, same, out, rows)
+        return out
 
     def _materialize(self) -> None:
         """Fold the deferred ``delta e`` terms into the weights: ``W += acc E``, ``acc = 0``."""
-        if self._acc.any():
-            self._W += self._acc[:, None] * self._E
-            self._acc.fill(0.0)
+        (self._nb or _totd_numpy).materialize(self._m, self._vec, self._marks)
 
-    def _fold(self, decay: np.ndarray | None = None) -> None:
-        """Materialise the weights, fold the scale (times ``decay``) into the stored
-        trace and zero entries too small to matter (never subnormal)."""
-        self._materialize()
-        f = self._scale if decay is None else self._scale * decay
-        e = self._E
-        e *= f[:, None]
-        e[np.abs(e) < _ZERO_BELOW] = 0.0
-        self._scale.fill(1.0)
-        self._since_fold = 0
+    def _fold(self) -> None:
+        """Materialise the weights, fold the scale into the stored trace and zero
+        entries too small to matter (never subnormal)."""
+        (self._nb or _totd_numpy).fold(self._m, self._vec, self._marks, np.ones(self.n_gvfs))
+        self._ints[SINCE_FOLD] = 0
 
     # -- checkpoint support -------------------------------------------------
     def state_dict(self) -> dict[str, np.ndarray]:
@@ -298,13 +327,14 @@ class TrueOnlineTD:
         loaded from the result starts in (a resumed run repeats it bit for bit).
         """
         self._fold()
+        v_old = self.v_old
         return {
             "w": self.w.copy(),  # (n_features, n_gvfs)
             "e": self.e,
             "gamma": self.gamma.copy(),
             "alpha": np.array(self.alpha),
             "lam": np.array(self.lam),
-            "v_old": np.full(self.n_gvfs, np.nan) if self.v_old is None else self.v_old.copy(),
+            "v_old": np.full(self.n_gvfs, np.nan) if v_old is None else v_old,
         }
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
@@ -314,13 +344,19 @@ class TrueOnlineTD:
             raise ValueError(f"weights of shape {w.shape} do not fit a learner of shape "
                              f"{(self.n_features, self.n_gvfs)}")
         self.set_params(alpha=float(state["alpha"]), lam=float(state["lam"]), gamma=state["gamma"])
-        self._W[...] = w.T
-        self._acc.fill(0.0)
-        self._E[...] = np.asarray(state["e"], dtype=np.float64).T
-        self._scale.fill(1.0)
-        self._since_fold = 0
+        g = self.n_gvfs
+        e = np.asarray(state["e"], dtype=np.float64)
+        self._m[:, :g] = w
+        self._m[:, g:] = e
+        self._marks[0] = (self._m[:, g:] != 0.0).any(axis=1)
+        self._vec[ACC] = 0.0
+        self._vec[SCALE] = 1.0
+        self._ints[SINCE_FOLD] = 0
         v_old = np.asarray(state["v_old"], dtype=np.float64)
-        self.v_old = None if np.isnan(v_old).any() else v_old.copy()
+        has = not np.isnan(v_old).any()
+        self._ints[HAS_V_OLD] = int(has)
+        if has:
+            self._vec[V_OLD] = v_old
 
 
 def ideal_outcome(signal: np.ndarray, gamma: float) -> np.ndarray:

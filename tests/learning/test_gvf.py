@@ -13,7 +13,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from app.learning.gvf import TrueOnlineTD, gamma_for_horizon
+from app.learning import gvf as gvf_module
+from app.learning.gvf import TrueOnlineTD, gamma_for_horizon, numba_available, resolve_backend
+
+BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not numba_available(),
+                                                                      reason="numba not installed"))]
 
 
 def dense(active: list[int] | np.ndarray, n: int) -> np.ndarray:
@@ -140,8 +144,9 @@ def test_three_steps_two_gvfs_match_dense_equations() -> None:
             assert_allclose(steps[t][j], w_ref @ phis[t + 1], rtol=1e-13, atol=1e-15)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("gammas", [[0.95, 0.99], [0.5, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99, 0.995]])
-def test_long_stream_matches_dense_equations_through_many_folds(gammas: list[float]) -> None:
+def test_long_stream_matches_dense_equations_through_many_folds(gammas: list[float], backend: str) -> None:
     # The learner defers the dense terms (trace decay into a scale, delta e into an
     # accumulator) and folds them in every ~67 steps at gamma lambda = 0.9025; over
     # thousands of steps, without reading w in between (reading w folds), its
@@ -156,7 +161,7 @@ def test_long_stream_matches_dense_equations_through_many_folds(gammas: list[flo
     for t in range(0, T, 3):  # runs of the very same array (the arm at rest)
         actives[t + 1] = actives[t]
     cum = rng.normal(size=(T, k))
-    td = TrueOnlineTD(n, k, alpha=alpha, lam=lam, gamma=gammas, w0=w0)
+    td = TrueOnlineTD(n, k, alpha=alpha, lam=lam, gamma=gammas, w0=w0, backend=backend)
     preds = np.array([td.update(actives[t], cum[t], actives[t + 1], assume_unique=True) for t in range(T)])
     for j, g in enumerate(gammas):
         phis = [dense(a, n) for a in actives]
@@ -196,13 +201,14 @@ def test_equals_online_lambda_return_forward_view(problem) -> None:
         assert_allclose(td.w[:, 0], forward[t], rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @settings(max_examples=30, deadline=None)
-@given(small_problem())
-def test_matches_dense_equations_on_random_problems(problem) -> None:
+@given(problem=small_problem())
+def test_matches_dense_equations_on_random_problems(problem, backend: str) -> None:
     n, actives, cum, gamma, lam, alpha, w0 = problem
     phis = [dense(a, n) for a in actives]
     ref = dense_true_online(phis, cum, gamma, lam, alpha, w0)
-    td = TrueOnlineTD(n, 1, alpha=alpha, lam=lam, gamma=gamma, w0=w0)
+    td = TrueOnlineTD(n, 1, alpha=alpha, lam=lam, gamma=gamma, w0=w0, backend=backend)
     for t, (w_ref, e_ref, d_ref) in enumerate(ref):
         td.update(np.array(actives[t]), cum[t : t + 1], np.array(actives[t + 1]))
         assert_allclose(td.w[:, 0], w_ref, rtol=1e-12, atol=1e-13)
@@ -249,11 +255,12 @@ def test_several_gvfs_equal_independent_single_learners() -> None:
 # -- traces and subnormal floats ---------------------------------------------------------
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("gammas", [np.array([0.5, 0.9]), np.array([0.9, 0.99]), np.array([0.0, 0.95])])
-def test_traces_never_hold_subnormal_floats(gammas: np.ndarray) -> None:
+def test_traces_never_hold_subnormal_floats(gammas: np.ndarray, backend: str) -> None:
     rng = np.random.default_rng(0)
     n = 40
-    td = TrueOnlineTD(n, gammas.size, alpha=0.01, lam=0.9, gamma=gammas)
+    td = TrueOnlineTD(n, gammas.size, alpha=0.01, lam=0.9, gamma=gammas, backend=backend)
     tiny = np.finfo(float).tiny
     active = rng.choice(20, 6, replace=False)
     for _ in range(50):  # features 0..19 active, then never again
@@ -272,6 +279,120 @@ def test_traces_never_hold_subnormal_floats(gammas: np.ndarray) -> None:
         assert np.all(np.isfinite(e))
     assert np.all(td.e[late] != 0)  # the active features keep their traces
     assert np.all(td.e[:20] == 0)  # the long-inactive ones were flushed to exactly 0
+
+
+# -- the two backends -----------------------------------------------------------------------
+
+
+def _arm_like_stream(rng: np.random.Generator, n: int, n_active: int, T: int) -> list[np.ndarray]:
+    """Sorted active sets that drift slowly (a few indices change per step), with runs
+    of the very same array (the arm at rest) and the bias always on."""
+    cur = set(rng.choice(n - 1, n_active - 1, replace=False).tolist())
+    out = [np.array(sorted(cur) + [n - 1])]
+    for t in range(T):
+        if t % 5 == 4:
+            out.append(out[-1])
+            continue
+        for _ in range(int(rng.integers(0, 4))):
+            cur.remove(rng.choice(sorted(cur)))
+            cur.add(int(rng.choice(sorted(set(range(n - 1)) - cur))))
+        out.append(np.array(sorted(cur) + [n - 1]))
+    return out
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+@pytest.mark.parametrize("n_gvfs", [2, 3, 7, 64])
+def test_numba_and_numpy_paths_agree(n_gvfs: int) -> None:
+    # Several folds, repeated arrays, a mid-stream predict, a parameter change and
+    # reading w (which materialises): both paths must stay equal to rounding.
+    rng = np.random.default_rng(n_gvfs)
+    n, T = 300, 900
+    gammas = 1.0 - 1.0 / np.linspace(3, 100, n_gvfs)
+    w0 = rng.normal(0.0, 0.1, (n, n_gvfs))
+    stream = _arm_like_stream(rng, n, 21, T)
+    cum = rng.normal(size=(T, n_gvfs))
+    a = TrueOnlineTD(n, n_gvfs, 0.3 / 21, 0.95, gammas, w0, backend="numpy")
+    b = TrueOnlineTD(n, n_gvfs, 0.3 / 21, 0.95, gammas, w0, backend="numba")
+    for t in range(T):
+        pa = a.update(stream[t], cum[t], stream[t + 1], assume_unique=True)
+        pb = b.update(stream[t], cum[t], stream[t + 1], assume_unique=True)
+        assert_allclose(pb, pa, rtol=1e-12, atol=1e-12)
+        assert_allclose(b.delta, a.delta, rtol=1e-12, atol=1e-12)
+        if t == 400:
+            a.set_params(lam=0.8)
+            b.set_params(lam=0.8)
+        if t % 250 == 0:
+            assert_allclose(b.predict(stream[t]), a.predict(stream[t]), rtol=1e-12, atol=1e-12)
+            assert_allclose(b.w, a.w, rtol=1e-12, atol=1e-12)
+    assert_allclose(b.w, a.w, rtol=1e-12, atol=1e-12)
+    assert_allclose(b.e, a.e, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+def test_backend_can_be_switched_between_steps() -> None:
+    rng = np.random.default_rng(2)
+    n = 80
+    stream = _arm_like_stream(rng, n, 9, 400)
+    cum = rng.normal(size=(400, 3))
+    ref = TrueOnlineTD(n, 3, 0.03, 0.9, [0.5, 0.9, 0.97], backend="numpy")
+    td = TrueOnlineTD(n, 3, 0.03, 0.9, [0.5, 0.9, 0.97], backend="numba")
+    for t in range(400):
+        if t % 50 == 0:
+            td.backend = "numpy" if td.backend == "numba" else "numba"
+        assert_allclose(td.update(stream[t], cum[t], stream[t + 1], assume_unique=True),
+                        ref.update(stream[t], cum[t], stream[t + 1], assume_unique=True), rtol=1e-12, atol=1e-12)
+
+
+def test_backend_choice_and_fallback_without_numba(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("DPCC_LEARNER_BACKEND", raising=False)
+    assert resolve_backend("numpy") == "numpy"
+    assert resolve_backend("auto") == ("numba" if numba_available() else "numpy")
+    monkeypatch.setenv("DPCC_LEARNER_BACKEND", "numpy")
+    assert TrueOnlineTD(4, 1, 0.1, 0.9, 0.5).backend == "numpy"
+    with pytest.raises(ValueError):
+        resolve_backend("fortran")
+    monkeypatch.delenv("DPCC_LEARNER_BACKEND")
+    monkeypatch.setattr(gvf_module, "_numba_module", None)  # as if numba were not installed
+    assert not numba_available()
+    assert TrueOnlineTD(4, 1, 0.1, 0.9, 0.5).backend == "numpy"  # auto falls back
+    with pytest.raises(ImportError, match="numba"):
+        TrueOnlineTD(4, 1, 0.1, 0.9, 0.5, backend="numba")  # an explicit ask does not
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_out_of_range_features_and_bad_cumulants_are_refused(backend: str) -> None:
+    td = TrueOnlineTD(6, 2, 0.1, 0.9, [0.5, 0.9], backend=backend)
+    w = td.w.copy()
+    for bad in (np.array([0, 6]), np.array([7])):
+        with pytest.raises(IndexError):
+            td.update(bad, np.zeros(2), np.array([1]), assume_unique=True)
+        with pytest.raises(IndexError):
+            td.update(np.array([1]), np.zeros(2), bad, assume_unique=True)
+    with pytest.raises(ValueError):
+        td.update(np.array([0]), np.zeros(3), np.array([1]), assume_unique=True)
+    assert_array_equal(td.w, w)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fold_visits_only_features_with_a_live_trace(backend: str) -> None:
+    # A large memory must cost nothing per step: a fold touches only features
+    # whose trace may be nonzero. Weights of features never active stay exactly
+    # as initialised (NaN there would spread if a fold visited them), and a
+    # feature whose trace has decayed to zero drops out of the set.
+    n = 5000
+    w0 = np.zeros((n, 2))
+    w0[100:] = np.nan
+    td = TrueOnlineTD(n, 2, 0.05, 0.9, [0.5, 0.9], w0, backend=backend)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        td.update(rng.choice(50, 5, replace=False), rng.normal(size=2), rng.choice(50, 5, replace=False))
+    assert np.isfinite(td.w[:100]).all()
+    assert np.isnan(td.w[100:]).all()
+    late = np.arange(60, 65)
+    for _ in range(3000):  # features 0..49 go quiet; their traces decay to exact zero
+        td.update(late, rng.normal(size=2), late)
+    td.state_dict()  # folds
+    assert td._marks[0].nonzero()[0].tolist() == late.tolist()
 
 
 # -- the public interface ------------------------------------------------------------------

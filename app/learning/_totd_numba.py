@@ -1,0 +1,178 @@
+"""Compiled (numba) kernels of :class:`app.learning.gvf.TrueOnlineTD`.
+
+The same equations and the same deferred representation as the numpy path
+(``w = W + acc E``, ``e = scale E``; see :mod:`app.learning.gvf`), fused into
+one pass per step over the rows of the active features of the
+``(n_features, 2 n_gvfs)`` array ``m = [W | E]``:
+
+1. gather the row sums of ``m`` over ``phi_t`` and over ``phi_{t+1}``;
+2. per GVF, eqs. 2-4 on those sums (a handful of flops);
+3. add the step's column ``[alpha (v_old - v) - acc inc | inc]`` to the rows of
+   ``phi_t`` (a read-modify-write of the active rows);
+4. the prediction ``w_{t+1}^T phi_{t+1}`` from the sums of step 1 plus the
+   column times ``|phi_t & phi_{t+1}|`` (no third pass; on a fold step, a fresh
+   gather).
+
+Nothing is allocated per step: the sums and the column live in rows of ``vec``.
+Imported only when numba is installed; :mod:`app.learning.gvf` falls back to
+numpy otherwise. ``cache=True`` keeps the compiled code on disk, so only the
+first run on a machine pays the compilation (about a second).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from app.learning._totd_layout import (
+    ACC, COL, DELTA, FOLD_EVERY, GAMMA, GL, HAS_V_OLD, S, SCALE, SINCE_FOLD, SN, V_OLD, ZERO_BELOW,
+)
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _gather(m: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
+    """``out = sum_i m[idx[i]]`` (rows of a C-contiguous 2-D array)."""
+    out[:] = 0.0
+    n_cols = out.shape[0]
+    for r in range(idx.shape[0]):
+        row = m[idx[r]]
+        for c in range(n_cols):
+            out[c] += row[c]
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def materialize(m: np.ndarray, vec: np.ndarray, marks: np.ndarray) -> None:
+    """``W += acc E`` on the rows whose trace may be nonzero, then ``acc = 0``."""
+    g = vec.shape[1]
+    acc = vec[ACC]
+    nonzero = False
+    for j in range(g):
+        if acc[j] != 0.0:
+            nonzero = True
+    if not nonzero:
+        return
+    live = marks[0]
+    for i in range(m.shape[0]):
+        if live[i]:
+            row = m[i]
+            for j in range(g):
+                row[j] += acc[j] * row[g + j]
+    acc[:] = 0.0
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def fold(m: np.ndarray, vec: np.ndarray, marks: np.ndarray, decay: np.ndarray) -> None:
+    """Materialise, fold ``scale * decay`` into ``E``, zero entries below 1e-30 and
+    unmark rows whose trace became all zero. Touches only marked rows, so its cost
+    follows the number of recently active features, not ``n_features``."""
+    materialize(m, vec, marks)
+    g = vec.shape[1]
+    scale = vec[SCALE]
+    live = marks[0]
+    for j in range(g):
+        scale[j] *= decay[j]
+    for i in range(m.shape[0]):
+        if live[i]:
+            row = m[i]
+            any_left = False
+            for j in range(g):
+                x = row[g + j] * scale[j]
+                if abs(x) < ZERO_BELOW:
+                    x = 0.0
+                else:
+                    any_left = True
+                row[g + j] = x
+            if not any_left:
+                live[i] = 0
+    scale[:] = 1.0
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _check_indices(idx: np.ndarray, n: int) -> None:
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        if i < 0 or i >= n:
+            raise IndexError("feature index out of range")
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def step(m: np.ndarray, vec: np.ndarray, ints: np.ndarray, marks: np.ndarray,
+         active: np.ndarray, active_next: np.ndarray, cumulant: np.ndarray,
+         alpha: float, same: bool, out: np.ndarray) -> None:
+    """One step of eqs. 2-4 (see the module docstring); predictions into ``out``."""
+    n_features = m.shape[0]
+    g = vec.shape[1]
+    if cumulant.shape[0] != g or out.shape[0] != g:
+        raise ValueError("cumulant and out need one entry per GVF")
+    _check_indices(active, n_features)
+    flat = vec.reshape(vec.size)
+    s = flat[S * g:(S + 2) * g]
+    sn = flat[SN * g:(SN + 2) * g]
+    col = flat[COL * g:(COL + 2) * g]
+    _gather(m, active, s)
+    if same:
+        sn[:] = s
+    else:
+        _check_indices(active_next, n_features)
+        _gather(m, active_next, sn)
+    acc, scale, v_old, delta = vec[ACC], vec[SCALE], vec[V_OLD], vec[DELTA]
+    gamma, gl = vec[GAMMA], vec[GL]
+    has_old = ints[HAS_V_OLD] != 0
+    folding = ints[SINCE_FOLD] >= ints[FOLD_EVERY]
+    # (2) with the weights before the step; v_old of the next step is w_t^T phi_{t+1}.
+    for j in range(g):
+        a = acc[j]
+        v = s[j] + a * s[g + j]  # w_t^T phi_t
+        v_next = sn[j] + a * sn[g + j]  # w_t^T phi_{t+1}
+        vo = v_old[j] if has_old else v  # w_{t-1}^T phi_t
+        delta[j] = cumulant[j] + gamma[j] * v_next - vo
+        col[j] = alpha * (vo - v)  # (4), the phi term (before the compensation)
+        col[g + j] = s[g + j] * scale[j]  # e_{t-1}^T phi_t, kept here until (3)
+        v_old[j] = v_next
+    if folding:
+        fold(m, vec, marks, gl)
+        ints[SINCE_FOLD] = 0
+    else:
+        for j in range(g):
+            scale[j] *= gl[j]
+        ints[SINCE_FOLD] += 1
+    for j in range(g):
+        # (3): E[phi_t] += inc; (4): -acc inc keeps w = W + acc E; delta e -> acc.
+        inc = alpha * (1.0 - gl[j] * col[g + j]) / scale[j]
+        col[j] -= acc[j] * inc
+        col[g + j] = inc
+        acc[j] += delta[j] * scale[j]
+    live, hit = marks[0], marks[1]
+    for r in range(active.shape[0]):
+        i = active[r]
+        row = m[i]
+        for c in range(2 * g):
+            row[c] += col[c]
+        live[i] = 1
+        hit[i] = 1
+    if folding:  # the sums of step 1 predate the fold: gather afresh
+        _gather(m, active_next, sn)
+        for j in range(g):
+            out[j] = sn[j] + acc[j] * sn[g + j]
+    else:
+        k = 0
+        for r in range(active_next.shape[0]):
+            k += hit[active_next[r]]
+        for j in range(g):
+            out[j] = (sn[j] + k * col[j]) + acc[j] * (sn[g + j] + k * col[g + j])
+    for r in range(active.shape[0]):
+        hit[active[r]] = 0
+    ints[HAS_V_OLD] = 1
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def predict(m: np.ndarray, vec: np.ndarray, active: np.ndarray, out: np.ndarray) -> None:
+    """``out = w^T phi`` for the binary ``phi`` with ones at ``active`` (unique)."""
+    g = vec.shape[1]
+    _check_indices(active, m.shape[0])
+    flat = vec.reshape(vec.size)
+    s = flat[S * g:(S + 2) * g]
+    _gather(m, active, s)
+    acc = vec[ACC]
+    for j in range(g):
+        out[j] = s[j] + acc[j] * s[g + j]
