@@ -19,6 +19,13 @@ Collisions: when two tilings hash to the same slot in one step, that feature is
 1 (binary features, as in the paper), so fewer than ``n_tilings + 1`` indices
 may be active. The learning rate stays ``alpha / n_active_nominal`` with the
 nominal count, as the paper used a fixed rate.
+
+Speed: with numba installed (see :func:`app.learning.gvf.resolve_backend`) one
+compiled call does a step; otherwise plain floats and numpy. Either way a step
+whose quanta are all unchanged (the arm at rest or slow) hands back the previous
+array, and no step costs anything that grows with ``memory_size`` (the
+de-duplication sorts the ~100 indices instead of scanning a flag per feature
+once the memory is large), so ``memory_size=16384`` costs what 2048 does.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.learning.gvf import Backend, resolve_backend
 from app.learning.tiles import TileCoder
 
 __all__ = ["FeatureConfig", "FeatureVector"]
@@ -52,6 +60,9 @@ class FeatureConfig:
             raise ValueError(f"trace_decay must be in [0, 1), got {self.trace_decay!r}")
 
 
+_FLAGS_UP_TO = 4097
+
+
 class FeatureVector:
     """Stateful feature construction for ``n_joints`` joints.
 
@@ -60,7 +71,8 @@ class FeatureVector:
     """
 
     def __init__(
-        self, lo_rad: np.ndarray, hi_rad: np.ndarray, config: FeatureConfig = FeatureConfig()
+        self, lo_rad: np.ndarray, hi_rad: np.ndarray, config: FeatureConfig = FeatureConfig(),
+        *, backend: Backend = "auto",
     ) -> None:
         self.lo = np.asarray(lo_rad, dtype=np.float64).copy()
         self.hi = np.asarray(hi_rad, dtype=np.float64).copy()
@@ -86,20 +98,49 @@ class FeatureVector:
         self._one_minus_decay = 1.0 - self._decay
         self._qscale = self.coder.n_tilings / self.coder.width
         self._q_max = int(1.0 * self._qscale)
-        self._flags = np.zeros(self.n_features, dtype=bool)
+        # Up to this size a flag per feature de-duplicates fastest; beyond it, sorting.
+        self._flags = np.zeros(self.n_features, dtype=bool) if self.n_features <= _FLAGS_UP_TO else None
         self._last_key: tuple[int, ...] | None = None
         self._last_active = np.empty(0, dtype=np.int64)
         self._tr: list[float] | None = None
+        self._nb = None
+        if resolve_backend(backend) == "numba" and self.coder._table is not None:
+            from app.learning import _features_numba
+
+            n = self.n_joints
+            self._nb = _features_numba.features
+            self._fstate = np.zeros(3 * n + 4)
+            self._fstate[:n], self._fstate[n : 2 * n] = self.lo, self._span
+            self._fstate[3 * n + 1 :] = (self._decay, self._one_minus_decay, self._qscale)
+            shift = -1 if self.coder._shift is None else int(self.coder._shift)
+            self._istate = np.array([self._q_max, shift, config.memory_size, self.bias_index], dtype=np.int64)
+            self._key = np.full(2 * n, -1, dtype=np.int64)
+            self._nb_args = (self._fstate, self._istate, self._key, self.coder._table,
+                             self.coder._q_rows, self.coder._salt)
+
+    @property
+    def backend(self) -> str:
+        """``"numba"`` (one compiled call per step) or ``"numpy"``."""
+        return "numpy" if self._nb is None else "numba"
 
     @property
     def traces(self) -> np.ndarray | None:
         """The decaying traces of the normalised angles (None before the first call)."""
+        if self._nb is not None:
+            n = self.n_joints
+            return self._fstate[2 * n : 3 * n].copy() if self._fstate[3 * n] else None
         return None if self._tr is None else np.array(self._tr)
 
     @traces.setter
     def traces(self, value: np.ndarray | None) -> None:
         self._tr = None if value is None else np.asarray(value, dtype=np.float64).reshape(self.n_joints).tolist()
         self._last_key = None
+        if self._nb is not None:
+            n = self.n_joints
+            self._fstate[3 * n] = 0.0 if self._tr is None else 1.0
+            if self._tr is not None:
+                self._fstate[2 * n : 3 * n] = self._tr
+            self._key.fill(-1)
 
     def normalise(self, angles_rad: np.ndarray) -> np.ndarray:
         """Angles mapped to [0, 1] over each joint's effective range (clipped)."""
@@ -121,8 +162,18 @@ class FeatureVector:
     def __call__(self, angles_rad: np.ndarray) -> np.ndarray:
         """Advance the traces with ``angles_rad`` and return the active indices.
 
-        Returns a sorted array of unique feature indices (bias included).
+        Returns a sorted array of unique feature indices (bias included), read-only:
+        the same array again while the tiles do not change.
         """
+        if self._nb is not None:
+            out = np.empty(self.n_active_nominal, dtype=np.int64)
+            k = self._nb(np.asarray(angles_rad, dtype=np.float64).reshape(self.n_joints), *self._nb_args, out)
+            if k < 0:
+                return self._last_active
+            active = out if k == out.shape[0] else out[:k]
+            active.flags.writeable = False
+            self._last_active = active
+            return active
         u = self._normalise_f(np.asarray(angles_rad, dtype=np.float64).reshape(self.n_joints))
         if self._tr is None:
             tr = u
@@ -137,11 +188,20 @@ class FeatureVector:
         if key == self._last_key:
             # Same quanta, same tiles: the arm at rest or moving slowly (common).
             return self._last_active
+        idx = self.coder.indices_of_quanta(np.array(key, dtype=np.int64))
         flags = self._flags
-        flags[:] = False
-        flags[self.coder.indices_of_quanta(np.array(key, dtype=np.int64))] = True
-        flags[self.bias_index] = True
-        active = flags.nonzero()[0]  # sorted, unique
+        if flags is not None:
+            flags[:] = False
+            flags[idx] = True
+            flags[self.bias_index] = True
+            active = flags.nonzero()[0]  # sorted, unique
+        else:
+            a = np.append(idx, self.bias_index)
+            a.sort()
+            keep = np.empty(a.shape[0], dtype=bool)
+            keep[0] = True
+            np.not_equal(a[1:], a[:-1], out=keep[1:])
+            active = a[keep]
         active.flags.writeable = False  # shared between calls: nobody may edit it
         self._last_key, self._last_active = key, active
         return active

@@ -9,6 +9,15 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from app.learning.features import FeatureConfig, FeatureVector
+from app.learning.gvf import numba_available
+
+
+@pytest.fixture(autouse=True, params=["numpy", pytest.param("numba", marks=pytest.mark.skipif(
+    not numba_available(), reason="numba not installed"))])
+def backend(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every test here runs on both paths (the compiled one and plain Python/numpy)."""
+    monkeypatch.setenv("DPCC_LEARNER_BACKEND", request.param)
+    return str(request.param)
 
 LO = np.array([-0.4, -0.05])
 HI = np.array([0.2, 0.55])
@@ -122,3 +131,40 @@ def test_rejects_bad_ranges() -> None:
         FeatureVector(np.array([0.0, 1.0]), np.array([1.0, 1.0]))
     with pytest.raises(ValueError):
         FeatureVector(np.array([0.0, 0.0]), np.array([1.0]))
+
+
+def test_runs_on_the_chosen_backend(backend: str) -> None:
+    assert FeatureVector(LO, HI).backend == backend
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+@pytest.mark.parametrize("memory_size", [2048, 16384, 1000])  # 1000: not a power of two
+def test_both_paths_give_identical_indices_and_traces(memory_size: int) -> None:
+    cfg = FeatureConfig(memory_size=memory_size)
+    a = FeatureVector(LO, HI, cfg, backend="numpy")
+    b = FeatureVector(LO, HI, cfg, backend="numba")
+    assert b.backend == "numba"
+    rng = np.random.default_rng(memory_size)
+    q = (LO + HI) / 2
+    for t in range(3000):
+        # A slow walk with rests and excursions past the range (clipped), some NaN.
+        if t % 7:
+            q = q + rng.normal(0.0, 0.01, 2)
+        x = np.where(rng.random(2) < 0.002, np.nan, q)
+        ia, ib = a(x), b(x)
+        assert_array_equal(ia, ib)
+        assert (ia is a(x)) == (ib is b(x))  # both hand back the same array when nothing moved
+        assert_array_equal(a.traces, b.traces)
+        if t == 1500:
+            a.reset(q)
+            b.reset(q)
+
+
+def test_large_memory_has_the_same_laws() -> None:
+    fv = FeatureVector(LO, HI, FeatureConfig(memory_size=16384))
+    assert fv.n_features == 16385
+    idx = fv(np.array([0.0, 0.3]))
+    assert idx[-1] == 16384 and np.all(np.diff(idx) > 0) and idx.size >= 99
+    u = (np.array([0.0, 0.3]) - LO) / (HI - LO)
+    assert_array_equal(idx, np.union1d(fv.coder.indices(np.concatenate([u, u])), [16384]))
+    assert not idx.flags.writeable  # shared between calls: nobody may edit it
