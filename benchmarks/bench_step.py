@@ -1,21 +1,27 @@
 """Cost of one full control step and the real-time factor of a paper-size session.
 
-    python benchmarks/bench_step.py [--repeats 7] [--steps 3000]
+    python benchmarks/bench_step.py [--repeats 7] [--steps 3000] [--backend auto|numpy|numba]
 
 Prints medians over repeats, measured side by side in one run:
 * one full step (features + True Online TD(lambda) for 2, 8 and 32 GVFs +
   TPC/DPCC controller + safety filter + simulated arm), the way Session.step
   composes them (target: < 0.3 ms for 32 GVFs);
-* Session.step alone and with the simulated user (2 GVFs, the paper's setup);
+* ``Session.step`` itself (the paper's 2 GVFs, maze task, DPCC, simulated arm),
+  fed recorded simulated-user inputs, and the simulated user's own cost per step
+  (target: full step < 20 us);
 * a whole paper-size maze session (30 TPC + 53 DPCC circuits) headless: wall
-  time and real-time factor (target: < 10 s).
+  time and real-time factor (target: < 2 s).
+
+``--backend`` picks the learner's path (``DPCC_LEARNER_BACKEND``) for all of it.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -27,7 +33,10 @@ from app.control.settings import ControlSettings
 from app.experiment.runner import ExperimentConfig, run_experiment
 from app.learning.features import FeatureVector
 from app.learning.gvf import TrueOnlineTD
+from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.session.clock import SimClock
+from app.session.session import Session
+from app.tasks import load_task
 
 
 def full_step_cost(n_gvfs: int, steps: int, seed: int = 0) -> float:
@@ -68,12 +77,47 @@ def full_step_cost(n_gvfs: int, steps: int, seed: int = 0) -> float:
     return (time.perf_counter() - t0) / steps
 
 
+def session_step_cost(steps: int, seed: int = 0) -> tuple[float, float]:
+    """Median cost (s) of ``Session.step`` (maze, DPCC, 2 GVFs) over chunks of 100 steps,
+    and the simulated user's mean cost per step (its inputs drive the session)."""
+    task = load_task("maze")
+    cfg = load_arm_config()
+    clock = SimClock()
+    q0 = np.zeros(cfg.n_joints)
+    q0[[cfg.index(j) for j in task.joints]] = task.start_rad
+    arm = SimulatedArm(cfg, clock=clock, initial_rad=q0, seed=seed + 1)
+    arm.connect()
+    session = Session(arm, task, clock, control=ControlSettings(mode="dpcc", k=0.1))
+    user = SimulatedUser(task, 30.0, replace(UserModelConfig(), seed=seed))
+    dt = 1.0 / 30.0
+    chunks, user_s = [], 0.0
+    for _ in range(steps // 100):
+        t_step = 0.0
+        for _ in range(100):
+            t0 = time.perf_counter()
+            inp = user.act(clock.now(), session.angles, session.state.attended)
+            t1 = time.perf_counter()
+            session.step(inp)
+            t2 = time.perf_counter()
+            clock.advance(dt)
+            user_s += t1 - t0
+            t_step += t2 - t1
+        chunks.append(t_step / 100)
+    return statistics.median(chunks), user_s / (100 * len(chunks))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--session-repeats", type=int, default=3)
+    ap.add_argument("--backend", default="auto", choices=("auto", "numpy", "numba"))
     args = ap.parse_args()
+    if args.backend != "auto":
+        os.environ["DPCC_LEARNER_BACKEND"] = args.backend
+    from app.learning.gvf import resolve_backend
+
+    print(f"learner backend: {resolve_backend()}")
 
     print(f"full step (features + GVFs + controller + safety + simulated arm), {args.steps} steps, "
           f"median of {args.repeats}:")
@@ -86,6 +130,17 @@ def main() -> None:
               f"(min {min(xs) * 1e6:.1f}, max {max(xs) * 1e6:.1f})")
     print(f"  ratio 32/2 GVFs: {statistics.median(res[32]) / statistics.median(res[2]):.2f}")
 
+    print(f"\nSession.step (maze, DPCC, 2 GVFs, simulated arm; inputs from the simulated user), "
+          f"{args.steps} steps, median of {args.repeats}:")
+    sess, users = [], []
+    for _ in range(args.repeats):
+        a, b = session_step_cost(args.steps)
+        sess.append(a)
+        users.append(b)
+    print(f"  Session.step: {statistics.median(sess) * 1e6:7.1f} us/step (median of 100-step chunks; "
+          f"min {min(sess) * 1e6:.1f}, max {max(sess) * 1e6:.1f}; target < 20 us)")
+    print(f"  simulated user: {statistics.median(users) * 1e6:7.1f} us/step")
+
     print(f"\npaper-size maze session (30 TPC + 53 DPCC circuits, simulated user, 2 GVFs), "
           f"median of {args.session_repeats}:")
     walls, steps = [], 0
@@ -97,7 +152,7 @@ def main() -> None:
         sim_s = steps / result.config.rate_hz
         print(f"  seed {r}: {walls[-1]:.2f} s wall for {steps} steps ({sim_s:.0f} s simulated): "
               f"{sim_s / walls[-1]:.0f}x real time, {walls[-1] / steps * 1e6:.1f} us/step")
-    print(f"  median wall time {statistics.median(walls):.2f} s (target < 10 s)")
+    print(f"  median wall time {statistics.median(walls):.2f} s (target < 2 s)")
 
 
 if __name__ == "__main__":

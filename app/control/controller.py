@@ -86,10 +86,9 @@ def control_step(
         On a toggle step every joint rests: the toggle gesture is not a movement.
     """
     n = angles_rad.shape[0]
-    v = np.zeros(n)
     if user.toggle:
         new = ControllerState((state.attended + 1) % n, t_s, state.toggles + 1)
-        return v, new, StepInfo(True, False, False, 0.0)
+        return np.zeros(n), new, StepInfo(True, False, False, 0.0)
 
     u = float(user.signal)
     if not math.isfinite(u):
@@ -98,18 +97,22 @@ def control_step(
     if abs(u) <= settings.deadband:
         u = 0.0
     moving = u != 0.0
-    v[state.attended] = u * settings.user_speed_rad_s
-
+    att = state.attended
     engaged = (
         settings.mode == "dpcc"
         and moving
         and n > 1
         and t_s - state.last_toggle_s >= settings.hold_after_toggle_s - 1e-9
     )
-    if engaged:
-        auto = dpcc_velocity(prediction_rad, angles_rad, settings.rate_hz, settings.k)
-        cap = settings.automation_speed_cap_rad_s
-        auto = np.minimum(np.maximum(auto, -cap), cap)
-        auto[state.attended] = v[state.attended]
-        v = auto
-    return v, state, StepInfo(False, moving, engaged, u)
+    if not engaged:
+        v = np.zeros(n)
+        v[att] = u * settings.user_speed_rad_s
+        return v, state, StepInfo(False, moving, False, u)
+    # Eq. 1 for every joint, capped, the attended one driven by the user. (On plain
+    # floats: the same operations as dpcc_velocity and np.clip for a handful of joints.)
+    rk = settings.rate_hz * settings.k
+    cap = settings.automation_speed_cap_rad_s
+    auto = [min(max((p - q) * rk, -cap), cap)
+            for p, q in zip(prediction_rad.tolist(), angles_rad.tolist(), strict=True)]
+    auto[att] = u * settings.user_speed_rad_s
+    return np.array(auto), state, StepInfo(False, moving, True, u)

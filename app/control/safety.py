@@ -54,10 +54,25 @@ class SafetyFilter:
         if v.shape != (n,) or q.shape != (n,):
             self.rejected_nonfinite += 1
             return np.zeros(n)
+        return self.apply_floats(v.tolist(), q.tolist())
+
+    def apply_floats(self, velocity_rad_s: list[float], angles_rad: list[float]) -> np.ndarray:
+        """:meth:`apply` for plain floats, one per joint (the session's hot path: it
+        already holds the reading as floats). Lists of the wrong length are refused
+        like wrong shapes (hold)."""
+        n = self._n
+        if len(velocity_rad_s) != n or len(angles_rad) != n:
+            self.rejected_nonfinite += 1
+            return np.zeros(n)
         inv_dt = 1.0 / self.dt_s
         out = []
         changed = False
-        for vi, qi, (lo, hi, cap) in zip(v.tolist(), q.tolist(), self._limits):
+        for vi, qi, (lo, hi, cap) in zip(velocity_rad_s, angles_rad, self._limits, strict=True):
+            if vi == 0.0 and lo <= qi <= hi:
+                # At rest inside the limits (most joints, most steps): nothing to clamp.
+                # (A NaN position fails the range test and takes the full path.)
+                out.append(vi)
+                continue
             # NaN/inf in a command or in a position (without a trustworthy position no
             # motion is safe either): hold everything.
             if not (math.isfinite(vi) and math.isfinite(qi)):

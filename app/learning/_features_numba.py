@@ -13,7 +13,10 @@ import numpy as np
 from numba import njit
 
 # fstate: [lo (n), span (n), traces (n), traces valid, decay, 1 - decay, quanta per unit]
-# istate: [q_max, hash shift (-1: not a power-of-two memory), memory size, bias index]
+# istate: [q_max, hash shift (-1: not a power-of-two memory), memory size, bias index,
+#          last quanta (2n, -1 = none), table row offset per input dimension (2n)]
+# table: the tile coder's lookup table, (2n (q_max + 1), n_tilings), plus its salts as a last row
+# (few arguments: each costs numba's dispatcher a type check and an unboxing per call).
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -29,12 +32,15 @@ def _mix64(h: np.uint64) -> np.uint64:
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def features(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, key: np.ndarray,
-             table: np.ndarray, q_rows: np.ndarray, salt: np.ndarray, out: np.ndarray) -> int:
+def features(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: np.ndarray,
+             out: np.ndarray) -> int:
     """Advance the traces with the angles ``q``; write the sorted unique active
     indices (bias last) into ``out`` and return how many, or -1 when every quantum
     is as in the last call (same tiles: the caller reuses its last set)."""
     n = q.shape[0]
+    key = istate[4 : 4 + 2 * n]
+    q_rows = istate[4 + 2 * n : 4 + 4 * n]
+    salt = table[table.shape[0] - 1]
     valid = fstate[3 * n] != 0.0
     decay, one_minus, qscale = fstate[3 * n + 1], fstate[3 * n + 2], fstate[3 * n + 3]
     q_max = istate[0]

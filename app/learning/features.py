@@ -104,6 +104,7 @@ class FeatureVector:
         self._last_active = np.empty(0, dtype=np.int64)
         self._tr: list[float] | None = None
         self._nb = None
+        self._q_shape = (self.n_joints,)
         if resolve_backend(backend) == "numba" and self.coder._table is not None:
             from app.learning import _features_numba
 
@@ -113,10 +114,12 @@ class FeatureVector:
             self._fstate[:n], self._fstate[n : 2 * n] = self.lo, self._span
             self._fstate[3 * n + 1 :] = (self._decay, self._one_minus_decay, self._qscale)
             shift = -1 if self.coder._shift is None else int(self.coder._shift)
-            self._istate = np.array([self._q_max, shift, config.memory_size, self.bias_index], dtype=np.int64)
-            self._key = np.full(2 * n, -1, dtype=np.int64)
-            self._nb_args = (self._fstate, self._istate, self._key, self.coder._table,
-                             self.coder._q_rows, self.coder._salt)
+            self._istate = np.concatenate((
+                [self._q_max, shift, config.memory_size, self.bias_index],
+                np.full(2 * n, -1), self.coder._q_rows)).astype(np.int64)
+            self._key = self._istate[4 : 4 + 2 * n]  # the last quanta (-1: none yet)
+            self._nb_args = (self._fstate, self._istate,
+                             np.vstack((self.coder._table, self.coder._salt[None, :])))
 
     @property
     def backend(self) -> str:
@@ -167,7 +170,10 @@ class FeatureVector:
         """
         if self._nb is not None:
             out = np.empty(self.n_active_nominal, dtype=np.int64)
-            k = self._nb(np.asarray(angles_rad, dtype=np.float64).reshape(self.n_joints), *self._nb_args, out)
+            q = np.asarray(angles_rad, dtype=np.float64)
+            if q.shape != self._q_shape:
+                q = q.reshape(self._q_shape)
+            k = self._nb(q, *self._nb_args, out)
             if k < 0:
                 return self._last_active
             active = out if k == out.shape[0] else out[:k]

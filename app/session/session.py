@@ -206,9 +206,15 @@ class Session:
         q_list = q_all.tolist()
         # One test for NaN/inf and for readings well outside the limits (NaN fails
         # both sides); on plain floats, as there are only a handful of joints.
-        if len(q_list) != len(self._lo_sane) or not all(
-                lo <= x <= hi for x, lo, hi in zip(q_list, self._lo_sane, self._hi_sane)):
-            if len(q_list) != len(self._lo_sane):
+        lo_sane = self._lo_sane
+        sane = len(q_list) == len(lo_sane)
+        if sane:
+            for x, lo, hi in zip(q_list, lo_sane, self._hi_sane, strict=True):
+                if not lo <= x <= hi:
+                    sane = False
+                    break
+        if not sane:
+            if len(q_list) != len(lo_sane):
                 reason = f"reading of {len(q_list)} joints, expected {len(self._lo_sane)}"
             elif not np.isfinite(q_all).all():
                 reason = "non-finite joint reading"
@@ -245,9 +251,15 @@ class Session:
         if info.toggled:
             task.on_toggle()
             self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))
-        v_all = self._zeros_all.copy()
-        v_all[self._used_ix] = v
-        safe = self.safety.apply(v_all, q_all)
+        # The whole arm's command as plain floats: zero for the joints not controlled.
+        v_all = [0.0] * len(q_list)
+        ix = self._used_ix
+        if isinstance(ix, slice):
+            v_all[ix] = v.tolist()
+        else:
+            for j, x in zip(ix.tolist(), v.tolist(), strict=True):
+                v_all[j] = x
+        safe = self.safety.apply_floats(v_all, q_list)
         try:
             sent = self.backend.send(safe)
         except BackendError as e:
