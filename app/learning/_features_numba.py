@@ -83,3 +83,11 @@ def features(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: np.nd
             out[k] = out[r]
             k += 1
     return k
+
+
+def warm_up() -> None:
+    """Load (or compile) the kernel before the first real step needs it."""
+    fstate = np.array([0.0, 1.0, 0.0, 0.0, 0.99, 0.01, 1.0])
+    istate = np.array([1, 63, 2, 2, -1, -1, 0, 2], dtype=np.int64)
+    table = np.zeros((5, 1), dtype=np.uint64)
+    features(np.zeros(1), fstate, istate, table, np.empty(2, dtype=np.int64))

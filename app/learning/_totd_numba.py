@@ -176,3 +176,21 @@ def predict(m: np.ndarray, vec: np.ndarray, active: np.ndarray, out: np.ndarray)
     acc = vec[ACC]
     for j in range(g):
         out[j] = s[j] + acc[j] * s[g + j]
+
+
+def warm_up() -> None:
+    """Load (or compile) the kernels for the argument types the session uses, so the
+    first real step does not pay for it (a live loop's first tick would be late)."""
+    m = np.zeros((4, 2))
+    vec = np.zeros((14, 1))
+    vec[1] = 1.0
+    vec[5] = 0.5
+    ints = np.array([0, 5, 0], dtype=np.int64)
+    marks = np.zeros((2, 4), dtype=np.uint8)
+    out = np.empty(1)
+    for writeable in (True, False):
+        a, b = np.array([0, 1]), np.array([1, 2])
+        a.flags.writeable = b.flags.writeable = writeable
+        step(m, vec, ints, marks, a, b, np.zeros(1), 0.1, False, out)
+        predict(m, vec, a, out)
+    fold(m, vec, marks, np.ones(1))

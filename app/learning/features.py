@@ -31,6 +31,7 @@ once the memory is large), so ``memory_size=16384`` costs what 2048 does.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -61,6 +62,14 @@ class FeatureConfig:
 
 
 _FLAGS_UP_TO = 4097
+_warmed: set[str] = set()
+
+
+def _warm_up_once(module: Any) -> None:
+    """Load the compiled kernel once per process, before the first real step."""
+    if module.__name__ not in _warmed:
+        module.warm_up()
+        _warmed.add(module.__name__)
 
 
 class FeatureVector:
@@ -108,6 +117,7 @@ class FeatureVector:
         if resolve_backend(backend) == "numba" and self.coder._table is not None:
             from app.learning import _features_numba
 
+            _warm_up_once(_features_numba)
             n = self.n_joints
             self._nb = _features_numba.features
             self._fstate = np.zeros(3 * n + 4)

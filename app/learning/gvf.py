@@ -90,6 +90,7 @@ def _numba_kernels() -> ModuleType | None:
         except ImportError:
             _numba_module = None
         else:
+            _totd_numba.warm_up()  # once per process: the first step must not stall
             _numba_module = _totd_numba
     return _numba_module  # type: ignore[return-value]
 
