@@ -31,9 +31,9 @@ from app.control.controller import ControllerState, UserInput, control_step
 from app.control.safety import SafetyFilter
 from app.control.settings import ControlSettings
 from app.experiment.runner import ExperimentConfig, run_experiment
+from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.features import FeatureVector
 from app.learning.gvf import TrueOnlineTD
-from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.session.clock import SimClock
 from app.session.session import Session
 from app.tasks import load_task

@@ -15,9 +15,8 @@ request.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -43,7 +42,7 @@ class SafetyFilter:
         # Per-joint constants as plain floats: with a handful of joints a Python loop
         # costs a fraction of a dozen numpy calls, and the arithmetic is the same.
         self._limits = list(zip(np.asarray(self.lo_rad, dtype=np.float64).tolist(),
-                                np.asarray(self.hi_rad, dtype=np.float64).tolist(), cap.tolist()))
+                                np.asarray(self.hi_rad, dtype=np.float64).tolist(), cap.tolist(), strict=True))
         self._n = len(self._limits)
 
     def apply(self, velocity_rad_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:

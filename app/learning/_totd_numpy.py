@@ -14,7 +14,21 @@ from __future__ import annotations
 import numpy as np
 
 from app.learning._totd_layout import (
-    ACC, COL, DELTA, FOLD_EVERY, GAMMA, GL, HAS_V_OLD, S, SCALE, SINCE_FOLD, SN, T1, T2, V_OLD, ZERO_BELOW,
+    ACC,
+    COL,
+    DELTA,
+    FOLD_EVERY,
+    GAMMA,
+    GL,
+    HAS_V_OLD,
+    SCALE,
+    SINCE_FOLD,
+    SN,
+    T1,
+    T2,
+    V_OLD,
+    ZERO_BELOW,
+    S,
 )
 
 

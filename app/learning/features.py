@@ -163,7 +163,7 @@ class FeatureVector:
     def _normalise_f(self, angles_rad: np.ndarray) -> list[float]:
         """:meth:`normalise` in plain floats (NaN -> 0, as there)."""
         out = []
-        for a, lo, span in zip(angles_rad.tolist(), self._lo_f, self._span_f):
+        for a, lo, span in zip(angles_rad.tolist(), self._lo_f, self._span_f, strict=True):
             x = (a - lo) / span
             out.append(0.0 if not x > 0.0 else (1.0 if x > 1.0 else x))
         return out
@@ -195,7 +195,7 @@ class FeatureVector:
             tr = u
         else:
             d, c = self._decay, self._one_minus_decay
-            tr = [d * t + c * x for t, x in zip(self._tr, u)]
+            tr = [d * t + c * x for t, x in zip(self._tr, u, strict=True)]
         self._tr = tr
         # The tile coder's quantize() on [u, tr]: both are in [0, 1] (tr up to
         # rounding, hence the min), x >= 0, so int() truncation is floor.

@@ -66,7 +66,17 @@ import numpy as np
 
 from app.learning import _totd_numpy
 from app.learning._totd_layout import (
-    ACC, DELTA, FOLD_EVERY, GAMMA, GL, HAS_V_OLD, N_INTS, N_VEC_ROWS, SCALE, SINCE_FOLD, V_OLD,
+    ACC,
+    DELTA,
+    FOLD_EVERY,
+    GAMMA,
+    GL,
+    HAS_V_OLD,
+    N_INTS,
+    N_VEC_ROWS,
+    SCALE,
+    SINCE_FOLD,
+    V_OLD,
 )
 
 __all__ = ["TrueOnlineTD", "ideal_outcome", "nrmse", "gamma_for_horizon", "Backend", "numba_available"]
