@@ -1,6 +1,6 @@
 """A paper-size maze session, this tree against another git revision, side by side.
 
-    python benchmarks/compare_session.py [--base REF] [--repeats 5] [--instructions]
+    python benchmarks/compare_session.py [--base REF] [--repeats 5] [--instructions] [--diff]
 
 Wall clock on this VM drifts by up to 2x within minutes, so speed changes are
 measured here the only two ways that survive it:
@@ -12,6 +12,11 @@ measured here the only two ways that survive it:
   counts of a 1 + 1 and a 3 + 3 circuit run; their difference divided by the
   difference in steps removes start-up and imports. Deterministic, so one run
   is enough, but about 2 minutes per revision.
+
+``--diff`` also compares the two sessions' per-step outputs (angles, predictions,
+commands, controller requests, TD errors, user signal, toggles, circuits): the
+largest absolute difference of each, and whether the step and circuit counts
+agree. A faster step must leave the results equal to rounding.
 """
 
 from __future__ import annotations
@@ -37,6 +42,51 @@ t = time.perf_counter()
 r = run_experiment(ExperimentConfig(task="maze", seed=0, train_circuits=int(sys.argv[2]), dpcc_circuits=int(sys.argv[3])))
 print(time.perf_counter() - t, len(r.records))
 """
+
+
+_DUMP = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from app.experiment.runner import ExperimentConfig, run_experiment
+import app
+assert app.__file__.startswith(sys.argv[1]), app.__file__
+r = run_experiment(ExperimentConfig(task="maze", seed=0, train_circuits=30, dpcc_circuits=53))
+rec = r.records
+np.savez(sys.argv[2],
+    t=np.array([x.t_s for x in rec]), attended=np.array([x.attended for x in rec]),
+    signal=np.array([x.signal for x in rec]), toggle=np.array([x.toggle for x in rec]),
+    angles=np.array([x.angles_rad for x in rec]), prediction=np.array([x.prediction_rad for x in rec]),
+    command=np.array([x.command_rad_s for x in rec]), requested=np.array([x.requested_rad_s for x in rec]),
+    engaged=np.array([x.dpcc_engaged for x in rec]), td_error=np.array([x.td_error for x in rec]),
+    circuit=np.array([x.circuit for x in rec]),
+    circuits=np.array([[c.toggles, c.time_s, c.contacts] for c in r.circuits]))
+"""
+
+
+def output_diff(trees: dict[str, Path]) -> None:
+    """Run the paper-size session in each tree and print how far the outputs differ."""
+    import numpy as np
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = {}
+        for label, tree in trees.items():
+            out[label] = Path(tmp) / f"{label}.npz"
+            subprocess.run([sys.executable, "-c", _DUMP, str(tree), str(out[label])], check=True,
+                           cwd=tempfile.gettempdir())
+        a, b = (np.load(out[k]) for k in trees)
+        print(f"  per-step outputs ({a['t'].size} vs {b['t'].size} steps, "
+              f"{a['circuits'].shape[0]} vs {b['circuits'].shape[0]} circuits):")
+        for k in a.files:
+            x, y = a[k], b[k]
+            if x.shape != y.shape:
+                print(f"    {k:10s} shapes differ: {x.shape} vs {y.shape}")
+            elif x.dtype.kind == "f":
+                same = np.array_equal(x, y, equal_nan=True)
+                d = float(np.nanmax(np.abs(x - y))) if x.size else 0.0
+                print(f"    {k:10s} max |difference| {d:.3g}{' (bit-identical)' if same else ''}")
+            else:
+                print(f"    {k:10s} {'identical' if np.array_equal(x, y) else 'DIFFERENT'}")
 
 
 def _run(tree: Path, train: int, dpcc: int, wrap: tuple[str, ...] = ()) -> tuple[str, str]:
@@ -72,6 +122,7 @@ def main() -> None:
     ap.add_argument("--base", default="HEAD~1", help="git revision to compare against (default HEAD~1)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--instructions", action="store_true", help="also count instructions per step (valgrind)")
+    ap.add_argument("--diff", action="store_true", help="also compare the per-step outputs of both sessions")
     args = ap.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -90,6 +141,8 @@ def main() -> None:
                 ir = {k: instructions_per_step(t) for k, t in trees.items()}
                 print(f"  instructions/step: base {ir['base']:,.0f}, this {ir['this']:,.0f}, "
                       f"ratio {ir['this'] / ir['base']:.2f}")
+            if args.diff:
+                output_diff(trees)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
 
