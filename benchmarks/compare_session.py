@@ -38,9 +38,10 @@ sys.path.insert(0, sys.argv[1])
 from app.experiment.runner import ExperimentConfig, run_experiment
 import app
 assert app.__file__.startswith(sys.argv[1]), app.__file__
-t = time.perf_counter()
-r = run_experiment(ExperimentConfig(task="maze", seed=0, train_circuits=int(sys.argv[2]), dpcc_circuits=int(sys.argv[3])))
-print(time.perf_counter() - t, len(r.records))
+t, c = time.perf_counter(), time.process_time()
+r = run_experiment(ExperimentConfig(task="maze", seed=0, train_circuits=int(sys.argv[2]),
+                                    dpcc_circuits=int(sys.argv[3])))
+print(time.perf_counter() - t, len(r.records), time.process_time() - c)
 """
 
 
@@ -95,14 +96,20 @@ def _run(tree: Path, train: int, dpcc: int, wrap: tuple[str, ...] = ()) -> tuple
     return p.stdout, p.stderr
 
 
-def wall_times(trees: dict[str, Path], repeats: int) -> dict[str, list[float]]:
+def wall_times(trees: dict[str, Path], repeats: int) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """Wall and CPU seconds of each tree's session, ``repeats`` interleaved runs each.
+    (CPU time counts only this process's own time: on a machine shared with other
+    work it drifts less than the wall clock.)"""
     out: dict[str, list[float]] = {k: [] for k in trees}
+    cpu: dict[str, list[float]] = {k: [] for k in trees}
     for i in range(repeats):
         for label, tree in trees.items():  # interleaved: drift hits both alike
-            wall, steps = _run(tree, 30, 53)[0].split()
+            wall, steps, c = _run(tree, 30, 53)[0].split()
             out[label].append(float(wall))
-            print(f"  run {i + 1} {label:>5}: {float(wall):6.2f} s ({steps} steps)", flush=True)
-    return out
+            cpu[label].append(float(c))
+            print(f"  run {i + 1} {label:>5}: {float(wall):6.2f} s wall, {float(c):6.2f} s CPU ({steps} steps)",
+                  flush=True)
+    return out, cpu
 
 
 def instructions_per_step(tree: Path) -> float:
@@ -131,10 +138,13 @@ def main() -> None:
         try:
             trees = {"base": base, "this": ROOT}
             print(f"paper-size maze session, base = {args.base}, this = working tree, interleaved:")
-            walls = wall_times(trees, args.repeats)
+            walls, cpus = wall_times(trees, args.repeats)
             med = {k: statistics.median(v) for k, v in walls.items()}
+            mc = {k: statistics.median(v) for k, v in cpus.items()}
             print(f"  median wall: base {med['base']:.2f} s, this {med['this']:.2f} s, "
                   f"ratio this/base {med['this'] / med['base']:.2f}")
+            print(f"  median CPU:  base {mc['base']:.2f} s, this {mc['this']:.2f} s, "
+                  f"ratio this/base {mc['this'] / mc['base']:.2f}")
             if args.instructions:
                 if shutil.which("valgrind") is None:
                     sys.exit("--instructions needs valgrind")
