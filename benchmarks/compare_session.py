@@ -114,6 +114,7 @@ def wall_times(trees: dict[str, Path], repeats: int) -> tuple[dict[str, list[flo
 
 def instructions_per_step(tree: Path) -> float:
     counts = []
+    _run(tree, 1, 0)  # outside valgrind first: compiled kernels are cached on disk for both runs
     with tempfile.TemporaryDirectory() as tmp:
         for c in (1, 3):
             stdout, stderr = _run(tree, c, c, ("valgrind", "--tool=callgrind",
