@@ -25,7 +25,19 @@ import numpy as np
 from numba import njit
 
 from app.learning._totd_layout import (
-    ACC, COL, DELTA, FOLD_EVERY, GAMMA, GL, HAS_V_OLD, S, SCALE, SINCE_FOLD, SN, V_OLD, ZERO_BELOW,
+    ACC,
+    COL,
+    DELTA,
+    FOLD_EVERY,
+    GAMMA,
+    GL,
+    HAS_V_OLD,
+    SCALE,
+    SINCE_FOLD,
+    SN,
+    V_OLD,
+    ZERO_BELOW,
+    S,
 )
 
 
@@ -188,9 +200,12 @@ def warm_up() -> None:
     ints = np.array([0, 5, 0], dtype=np.int64)
     marks = np.zeros((2, 4), dtype=np.uint8)
     out = np.empty(1)
-    for writeable in (True, False):
-        a, b = np.array([0, 1]), np.array([1, 2])
-        a.flags.writeable = b.flags.writeable = writeable
-        step(m, vec, ints, marks, a, b, np.zeros(1), 0.1, False, out)
+    # Index arrays come read-only (the feature vector's) or writable (a checkpoint's
+    # previous features, tests): each mix is its own compiled variant.
+    for wa in (True, False):
+        for wb in (True, False):
+            a, b = np.array([0, 1]), np.array([1, 2])
+            a.flags.writeable, b.flags.writeable = wa, wb
+            step(m, vec, ints, marks, a, b, np.zeros(1), 0.1, False, out)
         predict(m, vec, a, out)
     fold(m, vec, marks, np.ones(1))
