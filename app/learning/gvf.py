@@ -59,6 +59,7 @@ Implementation notes (no I/O; numpy, plus numba kernels where installed):
 from __future__ import annotations
 
 import os
+import warnings
 from types import ModuleType
 from typing import Literal
 
@@ -78,6 +79,7 @@ from app.learning._totd_layout import (
     SINCE_FOLD,
     V_OLD,
 )
+from app.learning.outcomes import ideal_outcome, nrmse
 
 __all__ = ["TrueOnlineTD", "ideal_outcome", "nrmse", "gamma_for_horizon", "Backend", "numba_available"]
 
@@ -97,10 +99,15 @@ def _numba_kernels() -> ModuleType | None:
     if _numba_module is False:
         try:
             from app.learning import _totd_numba
+
+            _totd_numba.warm_up()  # once per process: the first step must not stall
         except ImportError:
             _numba_module = None
+        except Exception as e:  # numba present but unable to compile here: numpy it is
+            warnings.warn(f"numba kernels unavailable ({type(e).__name__}: {e}); using numpy",
+                          RuntimeWarning, stacklevel=2)
+            _numba_module = None
         else:
-            _totd_numba.warm_up()  # once per process: the first step must not stall
             _numba_module = _totd_numba
     return _numba_module  # type: ignore[return-value]
 
@@ -121,8 +128,8 @@ def resolve_backend(backend: str = "auto") -> Literal["numpy", "numba"]:
         return "numpy"
     if backend == "numba":
         if not numba_available():
-            raise ImportError("learner backend 'numba' asked for, but numba is not installed "
-                              "(pip install numba, or use backend='numpy')")
+            raise ImportError("learner backend 'numba' asked for, but numba is not installed or cannot "
+                              "compile here (pip install numba, or use backend='numpy')")
         return "numba"
     raise ValueError(f"unknown learner backend {backend!r}; known: auto, numpy, numba")
 
@@ -368,45 +375,3 @@ class TrueOnlineTD:
         self._ints[HAS_V_OLD] = int(has)
         if has:
             self._vec[V_OLD] = v_old
-
-
-def ideal_outcome(signal: np.ndarray, gamma: float) -> np.ndarray:
-    """The ideal GVF prediction at each step of a recorded signal, computed offline.
-
-    ``G_t = sum_{i>=1} gamma^{i-1} (1 - gamma) s_{t+i}``: the discounted future of
-    ``s`` that a GVF with cumulant ``(1 - gamma) s_{t+1}`` should predict at step
-    ``t`` (Sherstan et al. 2015, "ideal outcomes", Fig. 3b and 4). It is in the
-    signal's units (a constant signal has itself as ideal outcome). Beyond the
-    end of the recording the signal is taken to stay at its last value, so the
-    last ``~1/(1-gamma)`` steps lean on that assumption.
-
-    Computed by the backward recursion ``G_t = (1 - gamma) s_{t+1} + gamma G_{t+1}``.
-    """
-    s = np.asarray(signal, dtype=np.float64)
-    if s.ndim != 1:
-        raise ValueError("signal must be 1-D")
-    if not 0.0 <= gamma < 1.0:
-        raise ValueError(f"gamma must be in [0, 1), got {gamma!r}")
-    out = np.empty_like(s)
-    if s.size == 0:
-        return out
-    g = s[-1]
-    c = 1.0 - gamma
-    nxt = s[1:].tolist()
-    res = [0.0] * s.size
-    res[-1] = g
-    for t in range(s.size - 2, -1, -1):
-        g = c * nxt[t] + gamma * g
-        res[t] = g
-    out[:] = res
-    return out
-
-
-def nrmse(prediction: np.ndarray, ideal: np.ndarray) -> float:
-    """RMSE of ``prediction`` against ``ideal``, divided by the range of ``ideal``."""
-    p = np.asarray(prediction, dtype=np.float64)
-    y = np.asarray(ideal, dtype=np.float64)
-    span = float(np.ptp(y)) if y.size else 0.0
-    if span == 0.0:
-        span = 1.0
-    return float(np.sqrt(np.mean((p - y) ** 2)) / span)
