@@ -1,4 +1,4 @@
-"""Command line: ``python -m app experiment ...`` and ``python -m app serve ...``."""
+"""Command line: ``python -m app experiment|report|replay|export|serve ...``."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 from collections.abc import Sequence
+
+from app.core.paths import check_output_dir, check_output_file
 
 __all__ = ["main"]
 
@@ -61,10 +63,42 @@ def _replay_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--out", type=Path, required=True)
 
 
+def _report_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="Table I, the figures and the settings of a recorded live session, as HTML",
+                       description="Reads a recorded session folder (runs/sessions/<session>/) and writes "
+                       "index.html (Table I per phase, per circuit with its k and mode, the settings timeline, "
+                       "the figures) and summary.json.")
+    p.add_argument("session", type=Path, help="a session folder (runs/sessions/...)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: <session>/report)")
+
+
+def _run_report(args: argparse.Namespace) -> int:
+    from app.experiment.report import write_report
+
+    try:  # write_report checks the session folder, then the output folder, before any work
+        index = write_report(args.session, args.out)
+    except ValueError as e:
+        return _refuse(str(e))
+    print(f"wrote {index} and {index.parent / 'summary.json'}")
+    return 0
+
+
+def _refuse(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
 def _run_replay(args: argparse.Namespace) -> int:
     from app.experiment.replay import plot_replay, replay
     from app.learning.settings import LearnerSettings
 
+    if not args.session.exists():
+        return _refuse(f"no such session log: {args.session}")
+    base = args.session if args.session.is_dir() else args.session.parent
+    out_png = args.out or base / "replay.png"
+    problem = check_output_file(out_png)
+    if problem:
+        return _refuse(problem)
     try:
         LearnerSettings(gamma=(args.gamma,), lambda_=args.lambda_, alpha=args.alpha)
         lo = hi = None
@@ -77,8 +111,7 @@ def _run_replay(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    base = args.session if args.session.is_dir() else args.session.parent
-    out = plot_replay(res, args.out or base / "replay.png")
+    out = plot_replay(res, out_png)
     print(f"replayed {len(res['t_s'])} steps of {res['source']}")
     for j in res["joints"]:
         print(f"  {j}: NRMSE vs ideal outcome: live {res['nrmse_live'][j]:.3f}, replayed {res['nrmse_replayed'][j]:.3f}")
@@ -89,6 +122,9 @@ def _run_replay(args: argparse.Namespace) -> int:
 def _run_export(args: argparse.Namespace) -> int:
     from app.experiment.replay import export
 
+    problem = check_output_file(args.out)
+    if problem:
+        return _refuse(problem)
     try:
         out = export(args.session, args.out, args.format)
     except ValueError as e:
@@ -139,6 +175,9 @@ def _run_experiment(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    problem = check_output_dir(args.out)
+    if problem:  # before minutes of simulation, not after
+        return _refuse(problem)
 
     total = cfg.train_circuits + cfg.dpcc_circuits
     bar = None
@@ -175,6 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     _experiment_parser(sub)
     _replay_parser(sub)
+    _report_parser(sub)
     try:
         _serve_parser(sub)
     except ImportError:  # the live system is optional for headless use
@@ -186,6 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run_replay(args)
     if args.command == "export":
         return _run_export(args)
+    if args.command == "report":
+        return _run_report(args)
     if args.command == "serve":
         from app.live.serve import run_serve
 

@@ -156,6 +156,10 @@ class ControlLoop:
             stamp = time.strftime("%Y%m%d-%H%M%S")
             folder = Path(self.config.record_dir) / f"session-{stamp}-{self._session_count:02d}"
             self.recorder = Recorder(folder, task.joints, clock=self.clock)
+            # What a report needs to read the recording alone: the task and the settings at its start.
+            lrn = {("lambda" if k == "lambda_" else k): v for k, v in self.session.learner_settings.to_dict().items()}
+            self.recorder.event(SessionEvent("settings", self.clock.now(), self.session.step_index, "start", {
+                "task": task.name, "task_kind": task.kind, **self.session.control.to_dict(), **lrn}))
 
     # -- commands from other threads --------------------------------------------------
     def submit(self, fn: Callable[[], Any]) -> Future[Any]:

@@ -42,6 +42,7 @@ from app.live.serve_options import (
     checkpoint_path,
     loop_config,
     validate_network_args,
+    validate_output_paths,
 )
 from app.live.supervisor import Supervisor, emergency_hold, watch_dashboard, watch_loop
 
@@ -88,7 +89,7 @@ def run_serve(args: argparse.Namespace) -> int:
     (``os._exit``) once the orderly stop is done; after a signal the supervisor's
     deadline (10 s) also covers the interpreter's exit after this returns.
     """
-    problem = validate_network_args(args)
+    problem = validate_network_args(args) or validate_output_paths(args)
     if problem:
         return _error(problem)
     supervisor = Supervisor()

@@ -14,7 +14,8 @@ import socket
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_serve_arguments", "backend_options", "checkpoint_path", "loop_config", "validate_network_args"]
+__all__ = ["add_serve_arguments", "backend_options", "checkpoint_path", "loop_config", "validate_network_args",
+           "validate_output_paths"]
 
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1",
@@ -107,6 +108,22 @@ def validate_network_args(args: argparse.Namespace) -> str | None:
     except (socket.gaierror, UnicodeError) as e:
         return f"--host {args.host!r} does not resolve ({getattr(e, 'strerror', None) or e})"
     return None
+
+
+def validate_output_paths(args: argparse.Namespace) -> str | None:
+    """The first problem with where serve writes (``--record-dir``, ``--checkpoint``), as one
+    line (None: both can be created and written). Runs before anything starts; a replay
+    writes nothing, so it checks nothing."""
+    from app.core.paths import check_output_dir, check_output_file
+
+    if getattr(args, "replay", None) is not None:
+        return None
+    if str(args.record_dir).lower() != "none":
+        problem = check_output_dir(Path(args.record_dir), "--record-dir")
+        if problem:
+            return problem
+    ckpt = checkpoint_path(args)
+    return None if ckpt is None else check_output_file(ckpt, "--checkpoint")
 
 
 def backend_options(items: list[str]) -> dict[str, Any]:

@@ -1,0 +1,152 @@
+"""A recorded live session read back for a report: steps, circuits and the settings timeline.
+
+A session folder (``runs/sessions/<session>/``, format :mod:`app.session.recording`)
+holds the steps and the events. From the events come
+
+* the circuits: each ``task`` event ``circuit_done`` carries the circuit's Table-I
+  measures (:class:`app.tasks.CircuitResult`);
+* the settings timeline: the ``settings`` event ``start`` (written by the live loop
+  when a recording begins: the task and every control and learner setting), then
+  each change (``update`` from the API or dashboard, ``auto: mode=dpcc`` when the
+  loop switches after the training circuits). :func:`settings_at` gives the
+  settings in force at any time.
+
+Recordings made before the ``start`` event existed name no task: :func:`read_recorded`
+then refuses them with a clear message rather than guess the geometry.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.session.recording import EVENTS_FILE, MCAP_FILE, STEPS_FILE, mcap_columns, read_mcap, read_steps
+from app.tasks import CircuitResult
+
+__all__ = ["RecordedSession", "SettingsChange", "read_recorded", "settings_at"]
+
+_NOT_SETTINGS = {"after_circuits"}
+"""Keys of settings events that describe the change, not a setting."""
+
+
+@dataclass(frozen=True)
+class SettingsChange:
+    """One entry of the settings timeline."""
+
+    t_s: float
+    step: int
+    detail: str
+    """``start``, ``update`` or ``auto: mode=dpcc``."""
+    changes: dict[str, Any]
+    """The settings this event set (all of them for ``start``)."""
+    state: dict[str, Any]
+    """Every known setting after this event."""
+
+
+@dataclass
+class RecordedSession:
+    """What :func:`read_recorded` returns."""
+
+    folder: Path
+    source: Path
+    """The file the steps came from (session.mcap, or steps.csv as a fallback)."""
+    joints: tuple[str, ...]
+    columns: dict[str, np.ndarray]
+    """The per-step log with the ``steps.csv`` column names."""
+    events: list[dict[str, Any]]
+    circuits: list[CircuitResult]
+    timeline: list[SettingsChange]
+    task: str | None
+    """The task's name from the ``start`` event (None: not recorded)."""
+    rate_hz: float
+    notes: list[str] = field(default_factory=list)
+
+
+def _read_events_jsonl(path: Path) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    if not path.is_file():
+        return out
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:  # a torn last line after a crash
+            continue
+    return out
+
+
+def _csv_columns(path: Path) -> tuple[tuple[str, ...], dict[str, np.ndarray]]:
+    header, rows = read_steps(path)
+    joints = tuple(h[: -len("_angle_rad")] for h in header if h.endswith("_angle_rad"))
+    cols: dict[str, np.ndarray] = {}
+    for i, h in enumerate(header):
+        v = [r[i] for r in rows]
+        try:
+            cols[h] = np.array(v, dtype=np.float64)
+        except ValueError:
+            cols[h] = np.array(v)
+    return joints, cols
+
+
+def _timeline(events: list[dict[str, Any]]) -> list[SettingsChange]:
+    state: dict[str, Any] = {}
+    out: list[SettingsChange] = []
+    for ev in events:
+        if ev.get("kind") != "settings" or ev.get("detail") == "emg calibration":
+            continue
+        changes = {k: v for k, v in (ev.get("data") or {}).items() if k not in _NOT_SETTINGS}
+        if ev.get("detail") == "start":
+            state = {}
+        state = {**state, **changes}
+        out.append(SettingsChange(float(ev["t_s"]), int(ev.get("step", 0)), str(ev.get("detail", "")),
+                                  changes, dict(state)))
+    return out
+
+
+def settings_at(timeline: list[SettingsChange], t_s: float) -> dict[str, Any]:
+    """The settings in force at session time ``t_s`` (empty before the first event)."""
+    state: dict[str, Any] = {}
+    for ch in timeline:
+        if ch.t_s > t_s:
+            break
+        state = ch.state
+    return state
+
+
+def read_recorded(folder: Path) -> RecordedSession:
+    """Read a session folder; ValueError (one clear line) if it is not one or names no task."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"no such session folder: {folder}")
+    mcap, csv_path = folder / MCAP_FILE, folder / STEPS_FILE
+    if mcap.is_file():
+        steps, events = read_mcap(mcap)
+        if not steps:
+            raise ValueError(f"{mcap} holds no steps")
+        joints_list, cols = mcap_columns(steps)
+        joints, source = tuple(joints_list), mcap
+    elif csv_path.is_file():
+        joints, cols = _csv_columns(csv_path)
+        if not len(cols.get("t_s", ())):
+            raise ValueError(f"{csv_path} holds no steps")
+        events, source = _read_events_jsonl(folder / EVENTS_FILE), csv_path
+    else:
+        raise ValueError(f"{folder} is not a recorded session (no {MCAP_FILE} or {STEPS_FILE})")
+    circuits = [CircuitResult(**{k: ev["data"][k] for k in CircuitResult.__dataclass_fields__})
+                for ev in events
+                if ev.get("kind") == "task" and ev.get("detail") == "circuit_done"]
+    timeline = _timeline(events)
+    start = next((ch.state for ch in timeline if ch.detail == "start"), {})
+    task = start.get("task")
+    if task is None:
+        raise ValueError(f"{folder}: the recording names no task (recorded before sessions logged their "
+                         "settings at the start); a report needs the task's geometry")
+    t = cols["t_s"]
+    rate = float(start.get("rate_hz") or (1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 30.0))
+    cols["dpcc_engaged"] = np.asarray(cols["dpcc_engaged"]).astype(bool) if "dpcc_engaged" in cols else \
+        np.zeros(len(t), dtype=bool)
+    return RecordedSession(folder=folder, source=source, joints=joints, columns=cols, events=events,
+                           circuits=circuits, timeline=timeline, task=str(task), rate_hz=rate)
