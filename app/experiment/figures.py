@@ -6,8 +6,13 @@
   its ideal outcome, the DPCC path dashed magenta while the user drove the first
   joint and solid black for the second (Fig. 3c / Fig. 5), with the task drawn;
 * ``fig4_angles.png``: angles, ideal outcomes and predictions over time in the
-  last DPCC circuit, shaded where the user drove the second joint (Fig. 4);
-* ``circuits.png``: toggles and time per circuit across both phases.
+  last DPCC circuit, shaded where the user drove the second joint, with an orange
+  band along the bottom where DPCC was engaged (Fig. 4);
+* ``circuits.png``: toggles and time per circuit across both phases, each phase's
+  mean as a dashed line.
+
+The task's joint bounds (dashed grey, apart from the ideal outcomes' green), the
+waypoints and the maze walls are in the legends.
 """
 
 from __future__ import annotations
@@ -28,21 +33,31 @@ def _mask(t: np.ndarray, c: CircuitResult) -> np.ndarray:
     return (t >= c.t_start_s) & (t <= c.t_end_s)
 
 
+_BOUNDS_COLOUR = "0.45"
+"""The task's joint bounds: grey, apart from the ideal outcomes' green."""
+_ENGAGED_COLOUR = "tab:orange"
+
+
 def _draw_task(ax, result: ExperimentResult) -> None:
+    """The task's joint bounds, waypoints or maze walls and barriers, each in the legend."""
+    import matplotlib.patches as mp
+    from matplotlib.lines import Line2D
+
     task = result.task
     lo, hi = task.lo_rad, task.hi_rad
     ax.add_patch(_rect(lo, hi))
     if isinstance(task, WaypointTask):
-        import matplotlib.patches as mp
-
-        for name, c in task.waypoints.items():
-            ax.add_patch(mp.Circle((c[0], c[1]), task.tolerance_rad, color="red", alpha=0.5))
+        for i, (name, c) in enumerate(task.waypoints.items()):
+            ax.add_patch(mp.Circle((c[0], c[1]), task.tolerance_rad, color="red", alpha=0.5,
+                                   label="waypoint (tolerance)" if i == 0 else None))
             ax.annotate(name, (c[0], c[1]), textcoords="offset points", xytext=(6, 6), color="red")
     elif isinstance(task, MazeTask):
         field = DistanceField(task.centerline, lo - 0.05, hi + 0.05, resolution=0.002)
         gx = field.lo[0] + field.res * np.arange(field.shape[0])
         gy = field.lo[1] + field.res * np.arange(field.shape[1])
         ax.contour(gx, gy, field.dist.T, levels=[task.half_width_rad], colors="0.3", linewidths=1.5)
+        # A contour set has no legend entry of its own: a proxy line stands in for the walls.
+        ax.add_line(Line2D([], [], color="0.3", lw=1.5, label="maze walls"))
         for name, colour in (("start", "green"), ("turn", "gold")):
             b = task.barriers[name]
             ax.plot([b[0]], [b[1]], "s", color=colour, markersize=9, label=f"{name} barrier")
@@ -51,7 +66,19 @@ def _draw_task(ax, result: ExperimentResult) -> None:
 def _rect(lo: np.ndarray, hi: np.ndarray):
     import matplotlib.patches as mp
 
-    return mp.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, edgecolor="green", lw=1)
+    return mp.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, edgecolor=_BOUNDS_COLOUR,
+                        lw=1, ls="--", label="joint bounds (task range)")
+
+
+def _phase_means(ax, circuits: list[CircuitResult], value: str, colours: dict[str, str], unit: str) -> None:
+    """Each phase's mean as a dashed line over that phase's circuits, its value in the legend."""
+    for phase, colour in colours.items():
+        cs = [c for c in circuits if c.phase == phase]
+        if not cs:
+            continue
+        mean = float(np.mean([getattr(c, value) for c in cs]))
+        ax.hlines(mean, cs[0].index + 1, cs[-1].index + 1, colors=colour, linestyles="--", lw=1.3,
+                  label=f"{phase.upper()} mean {mean:.1f}{unit}")
 
 
 def make_figures(result: ExperimentResult, cols: dict[str, np.ndarray], out_dir: Path) -> dict[str, Path]:
@@ -133,6 +160,10 @@ def make_figures(result: ExperimentResult, cols: dict[str, np.ndarray], out_dir:
         on = att == j1
         ax.fill_between(tt, 0, 1, where=on, transform=ax.get_xaxis_transform(), color="0.85",
                         label=f"user drives {j1}")
+        # Where DPCC moved the joint the user was not driving: a band along the bottom.
+        engaged = np.asarray(cols["dpcc_engaged"])[m].astype(bool)
+        ax.fill_between(tt, 0, 0.05, where=engaged, transform=ax.get_xaxis_transform(), color=_ENGAGED_COLOUR,
+                        alpha=0.85, lw=0, label="DPCC engaged")
         ax.plot(tt, a0[m], color="tab:blue", lw=1.6, label=f"{j0} angle")
         ax.plot(tt, ideal20[0][m], color="red", lw=1.0, label=f"{j0} ideal outcome")
         ax.plot(tt, p0[m], color="green", lw=1.0, label=f"{j0} prediction")
@@ -153,9 +184,13 @@ def make_figures(result: ExperimentResult, cols: dict[str, np.ndarray], out_dir:
         if cs:
             ax1.plot([c.index + 1 for c in cs], [c.toggles for c in cs], "o-", ms=3, color=colour, label=phase.upper())
             ax2.plot([c.index + 1 for c in cs], [c.time_s for c in cs], "o-", ms=3, color=colour)
-    ax1.set(ylabel="toggles", title="Per circuit: toggles and time")
+    colours = {"tpc": "tab:blue", "dpcc": "tab:purple"}
+    _phase_means(ax1, result.circuits, "toggles", colours, "")
+    _phase_means(ax2, result.circuits, "time_s", colours, " s")
+    ax1.set(ylabel="toggles", title="Per circuit: toggles and time (dashed: each phase's mean)")
     ax2.set(ylabel="time (s)", xlabel="circuit")
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=8, ncol=2)
+    ax2.legend(fontsize=8, ncol=2)
     p = out_dir / "circuits.png"
     fig.savefig(p, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -53,7 +53,7 @@ class RecordedSession:
 
     folder: Path
     source: Path
-    """The file the steps came from (session.mcap, or steps.csv as a fallback)."""
+    """The file the steps came from: steps.csv (with events.jsonl) when present, else session.mcap."""
     joints: tuple[str, ...]
     columns: dict[str, np.ndarray]
     """The per-step log with the ``steps.csv`` column names."""
@@ -82,12 +82,12 @@ def _csv_columns(path: Path) -> tuple[tuple[str, ...], dict[str, np.ndarray]]:
     header, rows = read_steps(path)
     joints = tuple(h[: -len("_angle_rad")] for h in header if h.endswith("_angle_rad"))
     cols: dict[str, np.ndarray] = {}
-    for i, h in enumerate(header):
-        v = [r[i] for r in rows]
+    columns = list(zip(*rows, strict=True)) if rows else [() for _ in header]
+    for h, v in zip(header, columns, strict=True):
         try:
-            cols[h] = np.array(v, dtype=np.float64)
-        except ValueError:
-            cols[h] = np.array(v)
+            cols[h] = np.array(list(map(float, v)), dtype=np.float64)
+        except ValueError:  # a text column (phase, attended, fault)
+            cols[h] = np.array(v, dtype=str)
     return joints, cols
 
 
@@ -121,20 +121,21 @@ def read_recorded(folder: Path) -> RecordedSession:
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"no such session folder: {folder}")
-    mcap, csv_path = folder / MCAP_FILE, folder / STEPS_FILE
-    if mcap.is_file():
-        steps, events = read_mcap(mcap)
-        if not steps:
-            raise ValueError(f"{mcap} holds no steps")
-        joints_list, cols = mcap_columns(steps)
-        joints, source = tuple(joints_list), mcap
-    elif csv_path.is_file():
+    mcap, csv_path, events_path = folder / MCAP_FILE, folder / STEPS_FILE, folder / EVENTS_FILE
+    if csv_path.is_file() and events_path.is_file():
+        # The same rows as the MCAP (written in the same batches), parsed ~5x faster than its
+        # JSON messages; angles and predictions to 1 micro-radian.
         joints, cols = _csv_columns(csv_path)
-        if not len(cols.get("t_s", ())):
-            raise ValueError(f"{csv_path} holds no steps")
-        events, source = _read_events_jsonl(folder / EVENTS_FILE), csv_path
+        events, source = _read_events_jsonl(events_path), csv_path
+    elif mcap.is_file():
+        steps, events = read_mcap(mcap)
+        joints_list, mcols = mcap_columns(steps) if steps else ([], {})
+        joints, cols, source = tuple(joints_list), dict(mcols), mcap
     else:
-        raise ValueError(f"{folder} is not a recorded session (no {MCAP_FILE} or {STEPS_FILE})")
+        raise ValueError(f"{folder} is not a recorded session (no {STEPS_FILE} and {EVENTS_FILE}, "
+                         f"or {MCAP_FILE})")
+    if not len(cols.get("t_s", ())):
+        raise ValueError(f"{source} holds no steps")
     circuits = [CircuitResult(**{k: ev["data"][k] for k in CircuitResult.__dataclass_fields__})
                 for ev in events
                 if ev.get("kind") == "task" and ev.get("detail") == "circuit_done"]
@@ -144,7 +145,7 @@ def read_recorded(folder: Path) -> RecordedSession:
     if task is None:
         raise ValueError(f"{folder}: the recording names no task (recorded before sessions logged their "
                          "settings at the start); a report needs the task's geometry")
-    t = cols["t_s"]
+    t = cols["t_s"] = np.asarray(cols["t_s"], dtype=np.float64)
     rate = float(start.get("rate_hz") or (1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 30.0))
     cols["dpcc_engaged"] = np.asarray(cols["dpcc_engaged"]).astype(bool) if "dpcc_engaged" in cols else \
         np.zeros(len(t), dtype=bool)
