@@ -13,8 +13,10 @@ writes into ``out_dir`` (default ``SESSION_DIR/report``):
 * ``index.html``: one page with the tables and the figures embedded (a single file to
   download or mail), the PNGs beside it too.
 
-Decisions: a circuit's settings are those in force when it started; a change during
-a circuit is listed with it (``changed_during``). The summary's ``k`` and ``gamma``
+Decisions: a circuit's settings are those in force at its first step (a circuit starts
+in the tick that ends the one before, so a change made right after that tick, such as
+the automatic switch to DPCC, counts for the new circuit); a later change during a
+circuit is listed with it (``changed_during``). The summary's ``k`` and ``gamma``
 are those at the start of the session. Prediction NRMSE uses the gamma at the start.
 """
 
@@ -74,9 +76,13 @@ def report_summary(rec: RecordedSession, result: ExperimentResult | None = None)
     result = result if result is not None else _result(rec)
     circuits = []
     groups: dict[tuple[str, str], list[Any]] = {}
+    settle_s = 1.0 / rec.rate_hz + 1e-6
     for c in rec.circuits:
-        s = settings_at(rec.timeline, c.t_start_s)
-        during = sorted({k for ch in rec.timeline if c.t_start_s < ch.t_s <= c.t_end_s for k in ch.changes})
+        # A circuit starts in the tick that ends the previous one; a change made right after
+        # that tick (the automatic switch to DPCC, a change between circuits) is what it ran with.
+        first_s = c.t_start_s + settle_s
+        s = settings_at(rec.timeline, first_s)
+        during = sorted({k for ch in rec.timeline if first_s < ch.t_s <= c.t_end_s for k in ch.changes})
         shown = {k: s.get(k) for k in _SHOWN if k in s}
         circuits.append({"phase": c.phase, "index": c.index, "toggles": c.toggles, "time_s": round(c.time_s, 4),
                          "contacts": c.contacts, "t_start_s": round(c.t_start_s, 4), "settings": shown,
