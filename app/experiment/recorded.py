@@ -8,8 +8,9 @@ holds the steps and the events. From the events come
 * the settings timeline: the ``settings`` event ``start`` (written by the live loop
   when a recording begins: the task and every control and learner setting), then
   each change (``update`` from the API or dashboard, ``auto: mode=dpcc`` when the
-  loop switches after the training circuits). :func:`settings_at` gives the
-  settings in force at any time.
+  loop switches after the training circuits). Other settings events (a protocol's
+  start or end, an EMG calibration) are kept in the timeline but set nothing.
+  :func:`settings_at` gives the settings in force at any time.
 
 Recordings made before the ``start`` event existed name no task: :func:`read_recorded`
 then refuses them with a clear message rather than guess the geometry.
@@ -45,6 +46,9 @@ class SettingsChange:
     """The settings this event set (all of them for ``start``)."""
     state: dict[str, Any]
     """Every known setting after this event."""
+    sets: bool = True
+    """False for a settings event that sets nothing (a protocol's start or end, an EMG
+    calibration): ``changes`` is then its data, shown, not applied."""
 
 
 @dataclass
@@ -91,18 +95,27 @@ def _csv_columns(path: Path) -> tuple[tuple[str, ...], dict[str, np.ndarray]]:
     return joints, cols
 
 
+def _sets_settings(detail: str) -> bool:
+    """Settings events that change settings (others, e.g. a protocol's start and end or an
+    EMG calibration, are shown in the timeline but set nothing)."""
+    return detail in ("start", "update") or detail.startswith("auto:")
+
+
 def _timeline(events: list[dict[str, Any]]) -> list[SettingsChange]:
     state: dict[str, Any] = {}
     out: list[SettingsChange] = []
     for ev in events:
-        if ev.get("kind") != "settings" or ev.get("detail") == "emg calibration":
+        if ev.get("kind") != "settings":
             continue
-        changes = {k: v for k, v in (ev.get("data") or {}).items() if k not in _NOT_SETTINGS}
-        if ev.get("detail") == "start":
+        detail = str(ev.get("detail", ""))
+        data = ev.get("data") or {}
+        sets = _sets_settings(detail)
+        changes = {k: v for k, v in data.items() if k not in _NOT_SETTINGS} if sets else dict(data)
+        if detail == "start":
             state = {}
-        state = {**state, **changes}
-        out.append(SettingsChange(float(ev["t_s"]), int(ev.get("step", 0)), str(ev.get("detail", "")),
-                                  changes, dict(state)))
+        if sets:
+            state = {**state, **changes}
+        out.append(SettingsChange(float(ev["t_s"]), int(ev.get("step", 0)), detail, changes, dict(state), sets))
     return out
 
 

@@ -82,7 +82,7 @@ def report_summary(rec: RecordedSession, result: ExperimentResult | None = None)
         # that tick (the automatic switch to DPCC, a change between circuits) is what it ran with.
         first_s = c.t_start_s + settle_s
         s = settings_at(rec.timeline, first_s)
-        during = sorted({k for ch in rec.timeline if first_s < ch.t_s <= c.t_end_s for k in ch.changes})
+        during = sorted({k for ch in rec.timeline if ch.sets and first_s < ch.t_s <= c.t_end_s for k in ch.changes})
         shown = {k: s.get(k) for k in _SHOWN if k in s}
         circuits.append({"phase": c.phase, "index": c.index, "toggles": c.toggles, "time_s": round(c.time_s, 4),
                          "contacts": c.contacts, "t_start_s": round(c.t_start_s, 4), "settings": shown,

@@ -159,7 +159,8 @@ class ControlLoop:
             # What a report needs to read the recording alone: the task and the settings at its start.
             lrn = {("lambda" if k == "lambda_" else k): v for k, v in self.session.learner_settings.to_dict().items()}
             self.recorder.event(SessionEvent("settings", self.clock.now(), self.session.step_index, "start", {
-                "task": task.name, "task_kind": task.kind, **self.session.control.to_dict(), **lrn}))
+                "task": task.name, "task_kind": task.kind, "arm": self.arm_config.name,
+                **self.session.control.to_dict(), **lrn}))
 
     # -- commands from other threads --------------------------------------------------
     def submit(self, fn: Callable[[], Any]) -> Future[Any]:

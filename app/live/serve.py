@@ -143,6 +143,10 @@ def _serve(args: argparse.Namespace, supervisor: Supervisor) -> int:
             _bind(args.host, args.viser_port).close()
         except PortInUse as e:
             return _error(f"dashboard {e}; choose another with --viser-port")
+        if getattr(args, "replay", None) is not None:
+            from app.live.serve_replay import run_replay
+
+            return run_replay(args, api_sock, supervisor)
         return _run(args, api_sock, supervisor)
     finally:
         api_sock.close()

@@ -62,6 +62,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint-dir", type=Path, default=Path("runs/checkpoints"),
                         help="folder the API may save learner checkpoints to and load them from")
     parser.add_argument("--no-dashboard", action="store_true", help="serve the API only (no viser dashboard)")
+    parser.add_argument("--replay", type=Path, default=None, metavar="SESSION_DIR",
+                        help="play a recorded session (runs/sessions/...) in the dashboard with a time slider, "
+                             "play/pause and speed; no arm is connected and the API is read-only")
     parser.add_argument("--seed", type=int, default=0)
 
 

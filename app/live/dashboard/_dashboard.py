@@ -12,6 +12,10 @@ snapshots and its history copies, never the session's arrays, and on each tick:
   what changed is sent);
 * polls the settings four times a second so widgets follow changes made through
   the API.
+
+Given a :class:`app.live.replay_source.ReplaySource` instead of a loop (``serve
+--replay``), it draws the recorded session with the same code and shows the replay
+controls (:mod:`._replay`) in place of the settings.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from app.live.viser_guard import harden_viser
 
 from ._controls import Controls
 from ._plots import JointSpaceChart, TraceCharts
+from ._replay import ReplayControls, replay_source
 from ._scene import ArmScene
 from ._status import circuits_markdown, status_html
 
@@ -150,8 +155,10 @@ class Dashboard:
         gui.main_panel.dock_right()
         gui.main_panel.set_width(350)
         self.status = gui.add_html(status_html(snap), order=0)
-        with gui.add_folder("Controls", order=1):
-            self.controls = Controls(gui, self.loop)
+        replay = replay_source(self.loop)  # serve --replay: replay controls instead of settings
+        self.controls: Controls | ReplayControls
+        with gui.add_folder("Replay" if replay is not None else "Controls", order=1):
+            self.controls = ReplayControls(gui, replay) if replay is not None else Controls(gui, self.loop)
             self.ghost_checkbox = gui.add_checkbox("Show prediction ghost", initial_value=True)
             self.trail_checkbox = gui.add_checkbox("Show tip path", initial_value=True)
         self.ghost_checkbox.on_update(lambda _: self.scene.show_ghost(bool(self.ghost_checkbox.value)))
