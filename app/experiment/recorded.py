@@ -28,7 +28,7 @@ import numpy as np
 from app.session.recording import EVENTS_FILE, MCAP_FILE, STEPS_FILE, mcap_columns, read_mcap, read_steps
 from app.tasks import CircuitResult
 
-__all__ = ["RecordedSession", "SettingsChange", "read_recorded", "settings_at"]
+__all__ = ["RecordedSession", "SettingsChange", "circuit_settings", "read_recorded", "settings_at"]
 
 _NOT_SETTINGS = {"after_circuits"}
 """Keys of settings events that describe the change, not a setting."""
@@ -127,6 +127,22 @@ def settings_at(timeline: list[SettingsChange], t_s: float) -> dict[str, Any]:
             break
         state = ch.state
     return state
+
+
+def circuit_settings(rec: RecordedSession) -> list[tuple[dict[str, Any], list[str]]]:
+    """Per recorded circuit: the settings it ran with and the names of those changed during it.
+
+    A circuit's settings are those in force at its first step. A circuit starts in the tick
+    that ends the one before, so a change made right after that tick (the automatic switch
+    to DPCC, a change between circuits) counts for the new circuit.
+    """
+    settle_s = 1.0 / rec.rate_hz + 1e-6
+    out = []
+    for c in rec.circuits:
+        first_s = c.t_start_s + settle_s
+        during = sorted({k for ch in rec.timeline if ch.sets and first_s < ch.t_s <= c.t_end_s for k in ch.changes})
+        out.append((settings_at(rec.timeline, first_s), during))
+    return out
 
 
 def read_recorded(folder: Path) -> RecordedSession:

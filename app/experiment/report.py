@@ -32,7 +32,7 @@ from typing import Any
 from app.control.settings import ControlSettings
 from app.core.paths import check_output_dir
 from app.experiment.outputs import prediction_accuracy
-from app.experiment.recorded import RecordedSession, read_recorded, settings_at
+from app.experiment.recorded import RecordedSession, circuit_settings, read_recorded
 from app.experiment.runner import ExperimentConfig, ExperimentResult
 from app.learning.settings import LearnerSettings
 from app.tasks import load_task
@@ -76,13 +76,7 @@ def report_summary(rec: RecordedSession, result: ExperimentResult | None = None)
     result = result if result is not None else _result(rec)
     circuits = []
     groups: dict[tuple[str, str], list[Any]] = {}
-    settle_s = 1.0 / rec.rate_hz + 1e-6
-    for c in rec.circuits:
-        # A circuit starts in the tick that ends the previous one; a change made right after
-        # that tick (the automatic switch to DPCC, a change between circuits) is what it ran with.
-        first_s = c.t_start_s + settle_s
-        s = settings_at(rec.timeline, first_s)
-        during = sorted({k for ch in rec.timeline if ch.sets and first_s < ch.t_s <= c.t_end_s for k in ch.changes})
+    for c, (s, during) in zip(rec.circuits, circuit_settings(rec), strict=True):
         shown = {k: s.get(k) for k in _SHOWN if k in s}
         circuits.append({"phase": c.phase, "index": c.index, "toggles": c.toggles, "time_s": round(c.time_s, 4),
                          "contacts": c.contacts, "t_start_s": round(c.t_start_s, 4), "settings": shown,

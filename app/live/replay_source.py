@@ -30,7 +30,7 @@ import numpy as np
 
 from app.arms.config import load_arm_config
 from app.core.clock import Clock, RealClock
-from app.experiment.recorded import RecordedSession, read_recorded, settings_at
+from app.experiment.recorded import RecordedSession, circuit_settings, read_recorded, settings_at
 from app.live.publisher import Snapshot
 from app.live.scheduler import LoopTiming
 from app.tasks import Task, load_task
@@ -99,6 +99,9 @@ class ReplaySource:
         toggled = {int(ev["step"]) for ev in rec.events if ev.get("kind") == "toggle"}
         self._toggled = np.isin(self.step_no, np.array(sorted(toggled), dtype=np.int64))
         self.rate_hz = rec.rate_hz
+        # As the live loop lists them: each circuit with the k, mode and gamma it ran with.
+        self._circuit_dicts = [{**c.to_dict(), **{k: st[k] for k in ("k", "mode", "gamma") if k in st}}
+                               for c, (st, _) in zip(rec.circuits, circuit_settings(rec), strict=True)]
         self.duration_s = float(self.t_s[-1] - self.t_s[0]) if self.n_steps else 0.0
         self._lock = threading.RLock()
         self._playing = False
@@ -245,7 +248,9 @@ class ReplaySource:
         fault = None
         if self.fault is not None and self.fault[i] not in ("", "nan", "None"):
             fault = str(self.fault[i])
-        circuits = tuple(c.to_dict() for c in self.recording.circuits if c.t_end_s <= t)[-200:]
+        half_step = 0.5 / self.rate_hz  # t_s in steps.csv is rounded to 0.1 ms
+        circuits = tuple(d for c, d in zip(self.recording.circuits, self._circuit_dicts, strict=True)
+                         if c.t_end_s <= t + half_step)[-200:]
         att = int(self.attended[i])
         return Snapshot(
             t_s=t, step=int(self.step_no[i]) + 1, running=playing, mode=str(self.mode[i]),

@@ -145,7 +145,7 @@ class Dashboard:
         gui = server.gui
         gui.configure_theme(show_share_button=False, show_logo=False, control_width="medium",
                             brand_color=(132, 94, 247))
-        gui.set_panel_label("DPCC arm · live")
+        gui.set_panel_label("DPCC arm · replay" if replay_source(self.loop) is not None else "DPCC arm · live")
         server.initial_camera.position = (0.78, -0.62, 0.62)
         server.initial_camera.look_at = (0.28, 0.0, 0.28)
         snap = self.loop.snapshot
