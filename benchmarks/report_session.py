@@ -59,11 +59,12 @@ def main() -> None:
     ap.add_argument("--k-new", type=float, default=0.05)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--keep", type=Path, default=None, help="record here (kept) instead of a temporary folder")
+    ap.add_argument("--session", type=Path, default=None, help="time the report of this recorded session instead")
     args = ap.parse_args()
     tmp = tempfile.TemporaryDirectory()
     base = args.keep or Path(tmp.name)
     t0 = time.perf_counter()
-    session = record(base, args.task, args.train, args.dpcc, args.change_k_at, args.k_new)
+    session = args.session or record(base, args.task, args.train, args.dpcc, args.change_k_at, args.k_new)
     rec_s = time.perf_counter() - t0
     times = []
     for _ in range(args.repeat):
@@ -71,8 +72,9 @@ def main() -> None:
         index = write_report(session)
         times.append(time.perf_counter() - t0)
     size_mb = (session / "session.mcap").stat().st_size / 1e6
-    print(f"recorded {session.name}: {args.train}+{args.dpcc} circuits of {args.task} in {rec_s:.1f} s "
-          f"(session.mcap {size_mb:.1f} MB)")
+    if args.session is None:
+        print(f"recorded {session.name}: {args.train}+{args.dpcc} circuits of {args.task} in {rec_s:.1f} s "
+              f"(session.mcap {size_mb:.1f} MB)")
     print(f"write_report: median {statistics.median(times):.2f} s over {len(times)} runs "
           f"({', '.join(f'{t:.2f}' for t in times)}); {index}")
 

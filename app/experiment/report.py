@@ -74,7 +74,7 @@ def _settings_key(s: dict[str, Any]) -> str:
 def report_summary(rec: RecordedSession, result: ExperimentResult | None = None) -> dict[str, Any]:
     """The ``summary.json`` document of a recorded session (see the module docstring)."""
     result = result if result is not None else _result(rec)
-    circuits = []
+    circuits: list[dict[str, Any]] = []
     groups: dict[tuple[str, str], list[Any]] = {}
     for c, (s, during) in zip(rec.circuits, circuit_settings(rec), strict=True):
         shown = {k: s.get(k) for k in _SHOWN if k in s}

@@ -40,16 +40,16 @@ def create_replay_app(source: ReplaySource, *, viser_port: int | None = None,
 
     @api.get("/api/state")
     async def state() -> dict[str, Any]:
-        return jsonable(source.snapshot.to_dict())  # type: ignore[no-any-return]
+        return jsonable(source.snapshot.to_dict())
 
     @api.get("/api/settings")
     async def settings() -> dict[str, Any]:
         snap = source.snapshot
-        return jsonable({**snap.control, **snap.learner, "input_source": snap.input_source})  # type: ignore[no-any-return]
+        return jsonable({**snap.control, **snap.learner, "input_source": snap.input_source})
 
     @api.get("/api/replay")
     async def replay() -> dict[str, Any]:
-        return jsonable(source.status())  # type: ignore[no-any-return]
+        return jsonable(source.status())
 
     @api.api_route("/api/{path:path}", methods=["POST", "PUT", "PATCH", "DELETE"], include_in_schema=False)
     async def refuse(path: str) -> JSONResponse:

@@ -37,7 +37,8 @@ class ReplayControls:
         self.source = source
         duration = max(source.duration_s, 1.0 / source.rate_hz)
         self.info = gui.add_markdown(self._info_text())
-        self.slider = gui.add_slider("Time (s)", min=0.0, max=round(duration, 2), step=round(1.0 / source.rate_hz, 4),
+        # Any: viser's slider handle types ``value`` read-only for mypy, though assigning it works.
+        self.slider: Any = gui.add_slider("Time (s)", min=0.0, max=round(duration, 2), step=round(1.0 / source.rate_hz, 4),
                                      initial_value=0.0, hint="Drag to any moment of the recorded session")
         self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         self.speed = gui.add_dropdown("Speed", options=tuple(_speed_label(s) for s in REPLAY_SPEEDS),
