@@ -92,6 +92,10 @@ def _run_replay(args: argparse.Namespace) -> int:
     from app.experiment.replay import plot_replay, replay
     from app.learning.settings import LearnerSettings
 
+    try:
+        LearnerSettings(gamma=(args.gamma,), lambda_=args.lambda_, alpha=args.alpha)
+    except ValueError as e:
+        return _refuse(str(e))
     if not args.session.exists():
         return _refuse(f"no such session log: {args.session}")
     base = args.session if args.session.is_dir() else args.session.parent
@@ -100,7 +104,6 @@ def _run_replay(args: argparse.Namespace) -> int:
     if problem:
         return _refuse(problem)
     try:
-        LearnerSettings(gamma=(args.gamma,), lambda_=args.lambda_, alpha=args.alpha)
         lo = hi = None
         if args.task:
             from app.tasks import load_task
@@ -122,6 +125,8 @@ def _run_replay(args: argparse.Namespace) -> int:
 def _run_export(args: argparse.Namespace) -> int:
     from app.experiment.replay import export
 
+    if not args.session.exists():
+        return _refuse(f"no such session log: {args.session}")
     problem = check_output_file(args.out)
     if problem:
         return _refuse(problem)
