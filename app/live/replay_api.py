@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import FastAPI
-from fastapi.responses import JSONResponse
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse, RedirectResponse, Response
 
 from app.live.replay_source import ReplaySource
 from app.live.routers.deps import jsonable
@@ -50,6 +50,14 @@ def create_replay_app(source: ReplaySource, *, viser_port: int | None = None,
     @api.get("/api/replay")
     async def replay() -> dict[str, Any]:
         return jsonable(source.status())
+
+    @api.get("/", include_in_schema=False)
+    async def index(request: Request) -> Response:
+        # No input page in a replay: the page address serve prints leads to the dashboard.
+        if viser_port is None:
+            return JSONResponse({"detail": "replay without a dashboard: see /api/state and /api/replay"})
+        host = request.url.hostname or "127.0.0.1"
+        return RedirectResponse(f"http://{host if ':' not in host else f'[{host}]'}:{viser_port}/")
 
     @api.api_route("/api/{path:path}", methods=["POST", "PUT", "PATCH", "DELETE"], include_in_schema=False)
     async def refuse(path: str) -> JSONResponse:

@@ -145,6 +145,8 @@ def test_the_replay_api_reads_and_refuses_every_change(recorded: tuple[Path, lis
         r = client.request(method, path, json=body)
         assert r.status_code == 409 and r.json()["detail"] == READ_ONLY_MESSAGE, (method, path)
     assert client.get("/api/replay").json()["index"] == 300  # nothing moved
+    r = TestClient(create_replay_app(src, viser_port=8123)).get("/", follow_redirects=False)
+    assert r.status_code == 307 and r.headers["location"] == "http://testserver:8123/"
 
 
 def test_a_folder_that_is_not_a_session_is_refused(tmp_path: Path) -> None:
