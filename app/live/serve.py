@@ -42,6 +42,7 @@ from app.live.serve_options import (
     checkpoint_path,
     loop_config,
     validate_network_args,
+    validate_output_paths,
 )
 from app.live.supervisor import Supervisor, emergency_hold, watch_dashboard, watch_loop
 
@@ -88,7 +89,7 @@ def run_serve(args: argparse.Namespace) -> int:
     (``os._exit``) once the orderly stop is done; after a signal the supervisor's
     deadline (10 s) also covers the interpreter's exit after this returns.
     """
-    problem = validate_network_args(args)
+    problem = validate_network_args(args) or validate_output_paths(args)
     if problem:
         return _error(problem)
     supervisor = Supervisor()
@@ -142,6 +143,10 @@ def _serve(args: argparse.Namespace, supervisor: Supervisor) -> int:
             _bind(args.host, args.viser_port).close()
         except PortInUse as e:
             return _error(f"dashboard {e}; choose another with --viser-port")
+        if getattr(args, "replay", None) is not None:
+            from app.live.serve_replay import run_replay
+
+            return run_replay(args, api_sock, supervisor)
         return _run(args, api_sock, supervisor)
     finally:
         api_sock.close()
