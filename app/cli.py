@@ -1,4 +1,4 @@
-"""Command line: ``python -m app experiment ...`` and ``python -m app serve ...``."""
+"""Command line: ``python -m app experiment ...``, ``compare ...`` and ``serve ...``."""
 
 from __future__ import annotations
 
@@ -29,6 +29,74 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
     p.add_argument("--gamma", type=float, default=0.95, help="GVF discount (default 0.95 = 20 steps ahead)")
     p.add_argument("--rate-hz", type=float, default=30.0)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--assist", default="paper", metavar="NAME",
+                   help="assistance of the second phase (default: paper, the paper's DPCC; see --list-assists)")
+    p.add_argument("--assist-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a parameter of the assistance (repeatable; ranges in --list-assists)")
+    p.add_argument("--list-assists", action="store_true", help="list the assistance strategies and exit")
+
+
+def _compare_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "compare", help="which assistance is best for a task: the paper's protocol once per assistance, over seeds",
+        description="Per seed: one TPC training phase, then each assistance from a copy of the trained state. "
+        "Prints and writes a table (toggles, time, wall contacts, share of time toggling, path length over the "
+        "ideal path: mean, stdev, 95%% interval over seeds) and a bar chart to --out.",
+    )
+    p.add_argument("--task", default="maze", help="a built-in layout name or PATH to a layout JSON")
+    p.add_argument("--assists", default="paper,recommended", help="comma-separated assistances (see experiment --list-assists)")
+    p.add_argument("--seeds", default="5", help="N (seeds 0..N-1), A-B, or a comma-separated list")
+    p.add_argument("--out", type=Path, default=Path("runs/compare"), help="output folder")
+    p.add_argument("--json", action="store_true", help="print exactly the compare.json document on stdout")
+    p.add_argument("--train-circuits", type=int, default=None, help="TPC training circuits (default: the paper's)")
+    p.add_argument("--assisted-circuits", type=int, default=None, help="assisted circuits (default: the paper's)")
+    p.add_argument("--assist-param", action="append", default=[], metavar="ASSIST:NAME=VALUE",
+                   help="a parameter of one of the compared assistances (repeatable)")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+
+
+def _parse_seeds(text: str) -> tuple[int, ...]:
+    try:
+        if "," in text:
+            seeds = tuple(int(x) for x in text.split(","))
+        elif "-" in text.strip("-"):
+            a, b = text.split("-")
+            seeds = tuple(range(int(a), int(b) + 1))
+        else:
+            seeds = tuple(range(int(text)))
+    except ValueError:
+        raise ValueError(f"--seeds: expected N, A-B or a list, got {text!r}") from None
+    if not seeds:
+        raise ValueError(f"--seeds {text!r} names no seed")
+    return seeds
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from app.control.assist import parse_assignments
+    from app.experiment.compare import CompareConfig, compare, format_table, write_compare
+
+    try:
+        assists = tuple(a.strip() for a in args.assists.split(",") if a.strip())
+        params: dict[str, dict[str, float]] = {}
+        for item in args.assist_param:
+            name, sep, rest = item.partition(":")
+            if not sep:
+                raise ValueError(f"--assist-param needs ASSIST:NAME=VALUE, got {item!r}")
+            params.setdefault(name.strip(), {}).update(parse_assignments([rest]))
+        cfg = CompareConfig(task=args.task, assists=assists, assist_params=params, seeds=_parse_seeds(args.seeds),
+                            train_circuits=args.train_circuits, assisted_circuits=args.assisted_circuits,
+                            workers=args.workers)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    doc = compare(cfg)
+    paths = write_compare(doc, args.out)
+    if args.json:
+        sys.stdout.write(paths["json"].read_text())
+    else:
+        print(format_table(doc))
+        print(f"wrote {args.out}/: compare.json compare.csv compare.png")
+    return 0 if doc["completed"] else 1
 
 
 def _serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -94,7 +162,8 @@ def _print_table(summary: dict) -> None:  # type: ignore[type-arg]
     def f(x: float | None, nd: int = 2) -> str:
         return "-" if x is None else f"{x:.{nd}f}"
 
-    print(f"task {summary['task']}  seed {summary['seed']}  k {summary['k']}  steps {summary['steps']}"
+    print(f"task {summary['task']}  seed {summary['seed']}  k {summary['k']}  assist {summary['assist']['name']}"
+          f"  steps {summary['steps']}"
           f"  ({summary['steps'] / summary['rate_hz']:.0f} s simulated)")
     print(f"{'phase':<8}{'circuits':>9} | {'toggles avg':>11}{'stdev':>7}{'min':>5} | "
           f"{'time avg':>9}{'stdev':>7}{'fastest':>9} | {'contacts':>8}")
@@ -112,13 +181,18 @@ def _print_table(summary: dict) -> None:  # type: ignore[type-arg]
 
 
 def _run_experiment(args: argparse.Namespace) -> int:
+    from app.control.assist import describe_assists, parse_assignments
     from app.experiment.outputs import prediction_accuracy, step_columns, write_outputs
     from app.experiment.runner import ExperimentConfig, run_experiment, summarize
 
+    if args.list_assists:
+        print("\n".join(describe_assists()))
+        return 0
     try:
         cfg = ExperimentConfig(
             task=args.task, train_circuits=args.train_circuits, dpcc_circuits=args.dpcc_circuits,
             seed=args.seed, k=args.k, gamma=args.gamma, rate_hz=args.rate_hz,
+            assist=args.assist, assist_params=parse_assignments(args.assist_param),
         )
         from app.control.settings import ControlSettings
         from app.learning.settings import LearnerSettings
@@ -166,6 +240,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m app", description="Direct Predictive Collaborative Control of a prosthetic arm")
     sub = parser.add_subparsers(dest="command", required=True)
     _experiment_parser(sub)
+    _compare_parser(sub)
     _replay_parser(sub)
     try:
         _serve_parser(sub)
@@ -174,6 +249,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "experiment":
         return _run_experiment(args)
+    if args.command == "compare":
+        return _run_compare(args)
     if args.command == "replay":
         return _run_replay(args)
     if args.command == "export":

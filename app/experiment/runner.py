@@ -1,20 +1,28 @@
 """Headless experiments: the paper's protocol on a simulated clock.
 
 A TPC training phase of ``train_circuits`` circuits, then ``dpcc_circuits``
-circuits with DPCC, learning on throughout (Sherstan et al. 2015, sec. II-IV).
+circuits with assistance, learning on throughout (Sherstan et al. 2015, sec. II-IV).
 The mode switches at the circuit boundary. Everything runs through
 :meth:`app.session.session.Session.step`, the step the live service runs.
+
+The assistance of the second phase is a strategy (``assist``, default ``paper``: the
+paper's DPCC); whatever it is, the phase is called ``dpcc`` in the summary (the
+schema stays), and the summary's ``assist`` names the strategy and its parameters.
+:func:`build_run` and :func:`run_circuits` are the protocol's parts, so that
+:mod:`app.experiment.compare` can train once and run several assistances from copies
+of the trained state.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from app.arms.config import load_arm_config
 from app.arms.sim import SimulatedArm
+from app.control.assist import AssistSelection, select_assist
 from app.control.settings import ControlSettings
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.features import FeatureConfig
@@ -23,7 +31,8 @@ from app.session.clock import SimClock
 from app.session.session import Session, SessionEvent, StepRecord
 from app.tasks import CircuitResult, Task, load_task
 
-__all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment", "summarize", "PAPER_K"]
+__all__ = ["ExperimentConfig", "ExperimentResult", "Run", "build_run", "run_circuits", "run_experiment",
+           "summarize", "PAPER_K"]
 
 PAPER_K = {"maze": 0.1, "waypoints": 0.025}
 """The paper's DPCC gain per task kind (maze: 0.1; waypoints: 0.5 / 20 = 0.025)."""
@@ -46,12 +55,20 @@ class ExperimentConfig:
     user: UserModelConfig = field(default_factory=UserModelConfig)
     sensor_noise_rad: float = 0.0
     latency_s: float = 0.0
+    assist: str = "paper"
+    """Assistance of the second phase (``python -m app experiment --list-assists``)."""
+    assist_params: Mapping[str, float] = field(default_factory=dict)
+    """Overrides of the strategy's parameters (validated against its ranges)."""
 
     def __post_init__(self) -> None:
         if self.train_circuits < 0 or self.dpcc_circuits < 0:
             raise ValueError("circuit counts must be >= 0")
         if self.train_circuits + self.dpcc_circuits == 0:
             raise ValueError("run at least one circuit")
+        self.selection()  # refuse a bad name or parameter here, with its message
+
+    def selection(self) -> AssistSelection:
+        return select_assist(self.assist, self.assist_params)
 
 
 @dataclass
@@ -66,16 +83,29 @@ class ExperimentResult:
     completed: bool
     """False when a circuit hit ``max_circuit_s``."""
     wall_time_s: float = 0.0
+    assist: AssistSelection | None = None
+    """The assistance of the second phase."""
 
 
-def run_experiment(
-    cfg: ExperimentConfig,
-    *,
-    progress: Callable[[int], None] | None = None,
-) -> ExperimentResult:
-    """Run the protocol; ``progress(n_circuits_done)`` is called after each circuit."""
-    import time
+@dataclass
+class Run:
+    """Everything a headless run advances: copy it (``copy.deepcopy``) to branch a run."""
 
+    cfg: ExperimentConfig
+    task: Task
+    clock: SimClock
+    backend: SimulatedArm
+    session: Session
+    user: SimulatedUser
+    records: list[StepRecord] = field(default_factory=list)
+
+
+def build_run(cfg: ExperimentConfig, *, learn_assist: bool | None = None) -> Run:
+    """Task, simulated arm and user, and the session, ready for the first step.
+
+    ``learn_assist=True`` learns the bank and confidence terms even if the chosen
+    strategy does not need them (a compare trains once for several strategies).
+    """
     task = load_task(cfg.task)
     arm_cfg = load_arm_config(cfg.arm)
     clock = SimClock()
@@ -90,19 +120,26 @@ def run_experiment(
     k = cfg.k if cfg.k is not None else PAPER_K.get(task.kind, 0.1)
     control = ControlSettings(mode="tpc" if cfg.train_circuits > 0 else "dpcc", k=k, rate_hz=cfg.rate_hz)
     learner = LearnerSettings(gamma=(cfg.gamma,))
-    session = Session(backend, task, clock, control=control, learner=learner, features=FeatureConfig())
+    session = Session(backend, task, clock, control=control, learner=learner, features=FeatureConfig(),
+                      assist=cfg.selection(), learn_assist=learn_assist)
     user_cfg = replace(cfg.user, seed=cfg.seed)
     user = SimulatedUser(task, cfg.rate_hz, user_cfg)
+    return Run(cfg, task, clock, backend, session, user)
 
-    records: list[StepRecord] = []
-    total = cfg.train_circuits + cfg.dpcc_circuits
+
+def run_circuits(run: Run, until: int, *, progress: Callable[[int], None] | None = None) -> bool:
+    """Step until ``until`` circuits are done in all; switch to assistance after training.
+
+    Returns False when a circuit took longer than ``max_circuit_s`` (the run stops).
+    """
+    cfg, task, clock, session, user = run.cfg, run.task, run.clock, run.session, run.user
     dt = 1.0 / cfg.rate_hz
-    done = 0
-    completed = True
-    t_wall = time.perf_counter()
-    last_progress_s = 0.0
-    append = records.append
-    while done < total:
+    done = len(task.circuits)
+    last_progress_s = clock.now() if done else 0.0
+    append = run.records.append
+    if done >= cfg.train_circuits and session.control.mode != "dpcc":
+        session.set_control(session.control.replace(mode="dpcc"))
+    while done < until:
         attended = session.state.attended
         inp = user.act(clock.now(), session.angles, attended)
         append(session.step(inp))
@@ -116,14 +153,32 @@ def run_experiment(
             if progress is not None:
                 progress(done)
         elif clock.now() - last_progress_s > cfg.max_circuit_s + (30.0 if done == 0 else 0.0):
-            completed = False
-            break
-    backend.disconnect()
+            return False
+    return True
+
+
+def finish_run(run: Run, completed: bool, wall_time_s: float) -> ExperimentResult:
+    run.backend.disconnect()
+    s = run.session
     return ExperimentResult(
-        config=cfg, task=task, records=records, events=session.events, circuits=list(task.circuits),
-        control=session.control, learner=session.learner_settings, completed=completed,
-        wall_time_s=time.perf_counter() - t_wall,
+        config=run.cfg, task=run.task, records=run.records, events=s.events, circuits=list(run.task.circuits),
+        control=s.control, learner=s.learner_settings, completed=completed, wall_time_s=wall_time_s,
+        assist=s.assist.selection,
     )
+
+
+def run_experiment(
+    cfg: ExperimentConfig,
+    *,
+    progress: Callable[[int], None] | None = None,
+) -> ExperimentResult:
+    """Run the protocol; ``progress(n_circuits_done)`` is called after each circuit."""
+    import time
+
+    t_wall = time.perf_counter()
+    run = build_run(cfg)
+    completed = run_circuits(run, cfg.train_circuits + cfg.dpcc_circuits, progress=progress)
+    return finish_run(run, completed, time.perf_counter() - t_wall)
 
 
 def summarize(result: ExperimentResult) -> dict[str, Any]:
@@ -140,6 +195,7 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
         "k": result.control.k,
         "gamma": list(result.learner.gamma),
         "completed": result.completed,
+        "assist": (result.assist or result.config.selection()).to_dict(),
         "phases": phases,
         "circuits": [
             {"phase": c.phase, "index": c.index, "toggles": c.toggles, "time_s": round(c.time_s, 4),

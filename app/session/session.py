@@ -8,7 +8,8 @@ the task and the backend, and advances them together in :meth:`Session.step`:
    ``phi_{t-1} -> phi_t`` with cumulant ``(1 - gamma) theta_t`` and predict
    ``P_t = w^T phi_t`` (True Online TD(lambda), eqs. 2-4);
 3. advance the task (waypoints held, barriers touched, walls hit, circuits);
-4. TPC/DPCC (Eq. 1) turn the user input and predictions into velocities;
+4. TPC and the assistance strategy (default: the paper's DPCC, Eq. 1; the hook in
+   :mod:`app.session.assist_hook`) turn the user input and predictions into velocities;
 5. the safety filter clamps them; the backend gets only that; the record holds
    what was actually sent.
 
@@ -25,12 +26,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from app.arms.base import ArmBackend, BackendError
-from app.control.controller import ControllerState, UserInput, control_step
+from app.control.assist import AssistSelection
+from app.control.controller import ControllerState, UserInput
 from app.control.safety import SafetyFilter
 from app.control.settings import ControlSettings
 from app.learning.features import FeatureConfig, FeatureVector
 from app.learning.gvf import TrueOnlineTD
 from app.learning.settings import LearnerSettings
+from app.session.assist_hook import AssistHook
 from app.session.clock import Clock
 from app.tasks import Task, TaskEvent
 
@@ -85,6 +88,8 @@ class Session:
         control: ControlSettings = ControlSettings(),
         learner: LearnerSettings = LearnerSettings(),
         features: FeatureConfig = FeatureConfig(),
+        assist: AssistSelection | None = None,
+        learn_assist: bool | None = None,
     ) -> None:
         self.backend = backend
         self.clock = clock
@@ -113,6 +118,10 @@ class Session:
             self.features.n_features, len(self.joints), learner.alpha / n_active,
             learner.lambda_, np.array(self.learner_settings.gamma), w0,
         )
+        # The assistance strategy (default: the paper's DPCC) and, when it needs them (or
+        # learn_assist=True), its learned bank and confidence terms.
+        self.assist = AssistHook(self.features, task.lo_rad, alpha=learner.alpha / n_active,
+                                 lam=learner.lambda_, selection=assist, learn=learn_assist)
         self.state = ControllerState()
         self.step_index = 0
         self.fault: str | None = None
@@ -147,6 +156,10 @@ class Session:
         self.control = settings
         self.safety.dt_s = settings.dt_s
 
+    def set_assist(self, selection: AssistSelection) -> None:
+        """Swap the assistance strategy (between steps)."""
+        self.assist.set(selection)
+
     def set_learner(self, settings: LearnerSettings) -> None:
         """Swap learner settings (between steps); gamma changes the cumulant too."""
         s = settings.replace(gamma=settings.gammas(len(self.joints)))
@@ -155,6 +168,7 @@ class Session:
             alpha=s.alpha / self.features.n_active_nominal, lam=s.lambda_, gamma=np.array(s.gamma)
         )
         self._one_minus_gamma = 1.0 - self.td.gamma
+        self.assist.set_learner(s.alpha / self.features.n_active_nominal, s.lambda_)
         self.learner_settings = s
         if resume:
             self.td.reset_traces()
@@ -166,6 +180,7 @@ class Session:
         self.td.reset_traces()
         self.features.reset()
         self._prev_active = None
+        self.assist.reset()
 
     def clear_fault(self) -> None:
         self.fault = None
@@ -223,10 +238,12 @@ class Session:
         self.angles_all = q_all
 
         active = self.features(q)
-        if self.learner_settings.learning and self._prev_active is not None:
+        learning = self.learner_settings.learning
+        if learning and self._prev_active is not None:
             pred = self.td.update(self._prev_active, self._one_minus_gamma * q, active, assume_unique=True)
         else:
             pred = self.td.predict(active, assume_unique=True)
+        self.assist.learn(self._prev_active, active, q, learning)
         self._prev_active = active
         self.prediction = pred
 
@@ -241,7 +258,7 @@ class Session:
             self._latch(t, self.fault, i)
             return self._record(i, t, user, q, zeros, zeros, False)
 
-        v, self.state, info = control_step(q, pred, user, self.state, self.control, t)
+        v, self.state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
         if info.toggled:
             task.on_toggle()
             self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))

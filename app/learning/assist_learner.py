@@ -1,0 +1,117 @@
+"""Everything the assistance strategies learn next to the paper's GVFs.
+
+One :class:`AssistLearner` per session, advanced on the same transitions as the
+session's own GVFs (``phi_{t-1} -> phi_t``, the paper's features):
+
+* a :class:`~app.learning.bank.GVFBank`: every joint at several horizons;
+* a :class:`~app.learning.variance.ReturnVariance` of every bank GVF (its cumulant is
+  the bank's squared TD error): how uncertain the future is from here;
+* a :class:`~app.learning.visits.VisitCounter` over a finer tiling of the same inputs:
+  how familiar this state is;
+* a :class:`~app.learning.surprise.RecentError` of every bank GVF: how wrong the
+  predictions have been lately.
+
+:meth:`AssistLearner.step` returns them as :class:`AssistSignals`, the confidence
+inputs of :mod:`app.control.assist`. Pure numpy, no I/O; checkpointable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from app.learning.bank import DEFAULT_HORIZONS_STEPS, GVFBank
+from app.learning.surprise import RecentError
+from app.learning.variance import ReturnVariance
+from app.learning.visits import VisitCounter
+
+__all__ = ["AssistLearnerConfig", "AssistLearner", "AssistSignals"]
+
+
+@dataclass(frozen=True)
+class AssistLearnerConfig:
+    horizons_steps: tuple[int, ...] = DEFAULT_HORIZONS_STEPS
+    """Horizons of the GVF bank, in steps (ascending)."""
+    variance_lambda: float = 0.95
+    """Trace decay of the variance learner (the paper's lambda)."""
+    visit_tilings: int = 8
+    """Tilings of the visit-counting coder."""
+    visit_width: float = 0.25
+    """Tile width of the visit-counting coder (normalised units; the paper's features use 1)."""
+    visit_decay: float = 1.0
+    """Per-step decay of the visit counts (1: plain counts)."""
+    error_time_constant_steps: float = 30.0
+    """Averaging time of the recent prediction error (30 steps = 1 s at 30 Hz)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["horizons_steps"] = list(self.horizons_steps)
+        return d
+
+
+class AssistSignals(NamedTuple):
+    """The learned inputs of an assistance strategy at one step."""
+
+    horizons_steps: tuple[int, ...]
+    prediction_rad: np.ndarray
+    """Bank predictions, shape ``(n_joints, n_horizons)``."""
+    return_sd_rad: np.ndarray
+    """Standard deviation of each bank GVF's return, ``sqrt(J)``, same shape."""
+    recent_error_rad: np.ndarray
+    """Recent RMS prediction error of each bank GVF, same shape."""
+    visit_count: float
+    """Mean visit count of the state's tiles (the finer counting coder)."""
+
+
+class AssistLearner:
+    """Bank + return variance + visits + recent error (see module docstring)."""
+
+    def __init__(self, n_features: int, lo_rad: np.ndarray, *, alpha: float, lam: float, n_active: int,
+                 config: AssistLearnerConfig = AssistLearnerConfig()) -> None:
+        self.config = config
+        self.bank = GVFBank(n_features, lo_rad, config.horizons_steps, alpha, lam, n_active)
+        self.variance = ReturnVariance(n_features, self.bank.gamma, alpha, config.variance_lambda)
+        n_j = self.bank.n_joints
+        self.visits = VisitCounter(2 * n_j, n_tilings=config.visit_tilings, width=config.visit_width,
+                                   decay=config.visit_decay)
+        self.error = RecentError(self.bank.gamma, config.error_time_constant_steps)
+        self.signals = AssistSignals(self.bank.horizons_steps, self.bank.predictions.copy(),
+                                     np.zeros(self.bank.shape), np.zeros(self.bank.shape), 0.0)
+
+    def step(self, prev_active: np.ndarray | None, active: np.ndarray, angles_rad: np.ndarray,
+             visit_inputs: np.ndarray, *, learning: bool = True) -> AssistSignals:
+        """Learn ``prev_active -> active`` (angles at the new step) and return the signals.
+
+        ``visit_inputs`` are the counting coder's inputs in [0, 1] (normalised angles and
+        traces). Without a previous step or with learning off, nothing is learned.
+        """
+        vis = self.visits.active(visit_inputs)
+        shape = self.bank.shape
+        if learning and prev_active is not None:
+            p = self.bank.update(prev_active, angles_rad, active)
+            d = self.bank.td.delta
+            var = self.variance.update(prev_active, d, active)
+            err = self.error.update(d)
+            self.visits.update(vis)
+        else:
+            p = self.bank.predict(active)
+            var = self.variance.predict(active)
+            err = self.error.error_rad
+        self.signals = AssistSignals(self.bank.horizons_steps, p, np.sqrt(var).reshape(shape),
+                                     err.reshape(shape), self.visits.mean_count(vis))
+        return self.signals
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        for prefix, part in (("bank", self.bank), ("variance", self.variance), ("visits", self.visits),
+                             ("error", self.error)):
+            out.update({f"{prefix}_{k}": v for k, v in part.state_dict().items()})
+        return out
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        for prefix, part in (("bank", self.bank), ("variance", self.variance), ("visits", self.visits),
+                             ("error", self.error)):
+            sub = {k[len(prefix) + 1:]: v for k, v in state.items() if k.startswith(prefix + "_")}
+            part.load_state_dict(sub)  # type: ignore[attr-defined]

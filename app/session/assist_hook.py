@@ -1,0 +1,84 @@
+"""The session's assistance hook: the chosen strategy and what it learns.
+
+:class:`AssistHook` is the small part of :class:`~app.session.session.Session` that
+knows about assistance strategies: it owns the :class:`AssistSelection` in force and,
+when a strategy needs them (or ``learn`` forces it), an
+:class:`~app.learning.assist_learner.AssistLearner` advanced on the session's own
+transitions. :meth:`control` is the session's control step
+(:func:`app.control.assist.assist_step`). Swapping the selection is atomic between two
+steps; a strategy that needs signals, chosen when none were learned, starts a fresh
+learner and so starts with zero confidence (it watches before it helps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.control.assist import AssistOutput, AssistSelection, assist_step, select_assist
+from app.control.controller import ControllerState, StepInfo, UserInput
+from app.control.settings import ControlSettings
+from app.learning.assist_learner import AssistLearner, AssistLearnerConfig, AssistSignals
+from app.learning.features import FeatureVector
+
+__all__ = ["AssistHook"]
+
+
+class AssistHook:
+    """Strategy + learner of the confidence terms (see module docstring)."""
+
+    def __init__(self, features: FeatureVector, lo_rad: np.ndarray, *, alpha: float, lam: float,
+                 selection: AssistSelection | None = None, learn: bool | None = None,
+                 config: AssistLearnerConfig = AssistLearnerConfig()) -> None:
+        self.features = features
+        self.lo_rad = np.asarray(lo_rad, dtype=np.float64).copy()
+        self.alpha, self.lam, self.config = alpha, lam, config
+        self.force_learn = bool(learn)
+        self.selection = selection if selection is not None else select_assist("paper")
+        self.learner: AssistLearner | None = None
+        self.signals: AssistSignals | None = None
+        self.output: AssistOutput | None = None
+        """The strategy's output of the last step (strength, confidence, horizon, target)."""
+        if learn is not False:
+            self._ensure_learner()
+
+    def _ensure_learner(self) -> None:
+        if self.learner is None and (self.force_learn or self.selection.strategy.needs_signals):
+            f = self.features
+            self.learner = AssistLearner(f.n_features, self.lo_rad, alpha=self.alpha, lam=self.lam,
+                                         n_active=f.n_active_nominal, config=self.config)
+
+    def set(self, selection: AssistSelection) -> None:
+        """Swap the strategy (between steps)."""
+        self.selection = selection
+        self._ensure_learner()
+
+    def set_learner(self, alpha: float, lam: float) -> None:
+        """Follow the session's learner settings (step size already per active feature)."""
+        self.alpha, self.lam = alpha, lam
+        if self.learner is not None:
+            self.learner.bank.td.set_params(alpha=alpha, lam=lam)
+            self.learner.variance.td.set_params(alpha=alpha)
+
+    def reset(self) -> None:
+        """Forget everything learned (a fresh learner if one is needed)."""
+        self.learner = None
+        self.signals = None
+        self._ensure_learner()
+
+    def learn(self, prev_active: np.ndarray | None, active: np.ndarray, angles_rad: np.ndarray,
+              learning: bool) -> None:
+        """Advance the learner on the session's transition ``prev_active -> active``."""
+        if self.learner is None:
+            return
+        f = self.features
+        tr = f.traces
+        x = np.concatenate([f.normalise(angles_rad), f.normalise(angles_rad) if tr is None else tr])
+        self.signals = self.learner.step(prev_active, active, angles_rad, x, learning=learning)
+
+    def control(self, angles_rad: np.ndarray, prediction_rad: np.ndarray, one_minus_gamma: np.ndarray,
+                user: UserInput, state: ControllerState, settings: ControlSettings,
+                t_s: float) -> tuple[np.ndarray, ControllerState, StepInfo]:
+        v, state, info, self.output = assist_step(
+            angles_rad, prediction_rad, 1.0 / one_minus_gamma, self.signals, user, state, settings, t_s,
+            self.selection)
+        return v, state, info
