@@ -1,0 +1,200 @@
+"""Assistance strategies (app.control.assist): the paper's rules around every strategy,
+the paper's numbers bit for bit, confidence gating, the multi-timescale blend."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose, assert_array_equal
+
+from app.control.assist import ASSISTS, assist_names, assist_step, select_assist
+from app.control.controller import ControllerState, UserInput, control_step
+from app.control.safety import SafetyFilter
+from app.control.settings import ControlSettings
+from app.learning.assist_learner import AssistSignals
+
+DPCC = ControlSettings(mode="dpcc", k=0.1, rate_hz=30.0)
+ANGLES = np.array([0.1, 0.2, 0.3])
+PRED = np.array([0.3, 0.1, 0.5])
+H_PAPER = np.full(3, 20.0)
+HORIZONS = (5, 20, 80)
+
+
+def signals(pred: np.ndarray | None = None, sd: float = 0.0, err: float = 0.0, visits: float = 1e9,
+            horizons: tuple[int, ...] = HORIZONS) -> AssistSignals:
+    """Hand-made learned signals: every horizon predicts ``pred`` (default: PRED)."""
+    p = np.repeat((PRED if pred is None else pred)[:, None], len(horizons), axis=1)
+    shape = p.shape
+    return AssistSignals(horizons, p, np.full(shape, sd), np.full(shape, err), visits)
+
+
+def step(name: str, user: UserInput, state: ControllerState = ControllerState(), t_s: float = 10.0,
+         sig: AssistSignals | None = None, settings_: ControlSettings = DPCC, **params: float):
+    return assist_step(ANGLES, PRED, H_PAPER, signals() if sig is None else sig, user, state, settings_, t_s,
+                       select_assist(name, params))
+
+
+ALL = assist_names()
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=3).map(np.array),
+    st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=3).map(np.array),
+    st.floats(-2.0, 2.0), st.booleans(), st.integers(0, 2), st.floats(0.0, 3.0), st.floats(0.01, 1.0),
+    st.sampled_from(["tpc", "dpcc"]),
+)
+def test_paper_is_control_step_bit_for_bit(q, p, u, toggle, attended, since, k, mode) -> None:
+    s = DPCC.replace(k=k, mode=mode)
+    state = ControllerState(attended=attended, last_toggle_s=10.0 - since, toggles=4)
+    v0, st0, i0 = control_step(q, p, UserInput(u, toggle), state, s, 10.0)
+    v1, st1, i1, out = assist_step(q, p, H_PAPER, None, UserInput(u, toggle), state, s, 10.0, select_assist("paper"))
+    assert v0.tobytes() == v1.tobytes()
+    assert st0 == st1 and i0 == i1
+
+
+@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("signal", [0.0, 0.04, -0.05])
+def test_no_motion_while_the_user_rests(name: str, signal: float) -> None:
+    v, _, info, out = step(name, UserInput(signal))
+    assert_array_equal(v, 0.0)
+    assert not info.dpcc_engaged
+    assert_array_equal(out.strength, 0.0)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_hold_after_toggle_then_assist(name: str) -> None:
+    _, state, info, _ = step(name, UserInput(0.0, toggle=True), t_s=2.0)
+    assert info.toggled and state.attended == 1
+    for t in (2.0 + 1 / 30, 2.3, 2.49):
+        v, _, info, out = step(name, UserInput(0.5), state, t_s=t)
+        assert_allclose(v, [0.0, 0.1, 0.0])  # only the attended joint moves
+        assert not info.dpcc_engaged and not out.strength.any()
+    v, _, info, _ = step(name, UserInput(0.5), state, t_s=2.5)
+    assert v[1] == pytest.approx(0.1)
+    if ASSISTS[select_assist(name).strategy_name].drives:
+        assert info.dpcc_engaged and np.abs(v[[0, 2]]).min() > 0.0
+    else:
+        assert_array_equal(v[[0, 2]], 0.0)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_toggle_step_rests_everything_and_tpc_mode_never_assists(name: str) -> None:
+    v, _, info, _ = step(name, UserInput(0.8, toggle=True))
+    assert_array_equal(v, 0.0) and info.toggled
+    v, _, info, _ = step(name, UserInput(0.8), settings_=DPCC.replace(mode="tpc"))
+    assert_allclose(v, [0.16, 0.0, 0.0])
+    assert not info.dpcc_engaged
+
+
+def test_none_never_moves_an_unattended_joint() -> None:
+    v, _, info, out = step("none", UserInput(1.0))
+    assert_allclose(v, [0.2, 0.0, 0.0])
+    assert not info.dpcc_engaged and not out.strength.any()
+
+
+@pytest.mark.parametrize("name", ["confidence", "blend", "recommended"])
+@pytest.mark.parametrize("sig", [signals(visits=0.0), signals(sd=1e6), None])
+def test_zero_assistance_at_zero_confidence(name: str, sig: AssistSignals | None) -> None:
+    sel = select_assist(name, {"error_scale_rad": 0.0})
+    v, _, _, out = assist_step(ANGLES, PRED, H_PAPER, sig, UserInput(0.5), ControllerState(), DPCC, 10.0, sel)
+    assert_allclose(v, [0.1, 0.0, 0.0], atol=1e-9)
+    assert_allclose(out.strength, 0.0, atol=1e-9)
+
+
+def test_recent_error_also_gates() -> None:
+    v, _, _, out = step("confidence", UserInput(0.5), sig=signals(err=10.0), error_scale_rad=0.01)
+    assert np.abs(v[1:]).max() < 1e-5 and out.confidence.max() < 1e-5
+
+
+@pytest.mark.parametrize("name", ["paper", "confidence", "multiscale", "blend"])
+def test_the_papers_output_at_full_confidence_and_a_single_horizon(name: str) -> None:
+    paper, _, _, _ = step("paper", UserInput(0.5))
+    sig = signals(horizons=(20,))
+    v, _, _, out = step(name, UserInput(0.5), sig=sig)
+    assert_allclose(v, paper, rtol=1e-12, atol=1e-15)
+    assert_allclose(out.strength[[1, 2]], 1.0)
+    assert_allclose(out.horizon_steps[[1, 2]], 20.0)
+    assert_allclose(out.target_rad[[1, 2]], PRED[[1, 2]])
+
+
+def test_confidence_grows_the_assistance_smoothly() -> None:
+    vs = [abs(step("confidence", UserInput(0.5), sig=signals(sd=sd), sd_scale_rad=0.03)[0][2])
+          for sd in (0.3, 0.1, 0.03, 0.01, 0.0)]
+    assert all(a < b for a, b in zip(vs[:-1], vs[1:], strict=True))
+    assert vs[2] == pytest.approx(0.5 * vs[-1])  # sd = sd_scale: half of the paper's
+
+
+def test_threshold_cuts_low_confidence() -> None:
+    v, _, _, _ = step("confidence", UserInput(0.5), sig=signals(sd=0.03), sd_scale_rad=0.03, threshold=0.6)
+    assert_array_equal(v[1:], 0.0)
+
+
+def test_multiscale_trusts_the_predictable_horizon() -> None:
+    # Short horizon: the joint stays; long horizon: it goes far. The long one is certain
+    # here, the short one is not: the blend follows the long one.
+    p = np.stack([ANGLES, ANGLES + 0.4], axis=1)
+    sd = np.array([[0.2, 0.001]] * 3)
+    sig = AssistSignals((5, 80), p, sd, np.zeros_like(p), 1e9)
+    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig)
+    long_only = 0.1 * 20 * 0.4 * 30 / 80  # k h_p (P_80 - theta) r / 80
+    assert v[2] == pytest.approx(long_only, rel=0.01)
+    assert out.horizon_steps[2] == pytest.approx(80, rel=0.01)
+    # And the other way round.
+    sig = AssistSignals((5, 80), p, sd[:, ::-1].copy(), np.zeros_like(p), 1e9)
+    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig)
+    assert abs(v[2]) < 0.01 * long_only and out.horizon_steps[2] == pytest.approx(5, abs=0.5)
+
+
+def test_stop_radius_fades_out_near_a_predicted_stop() -> None:
+    p = np.stack([ANGLES + 0.001, ANGLES + 0.2], axis=1)
+    sig = AssistSignals((5, 80), p, np.zeros_like(p), np.zeros_like(p), 1e9)
+    free = step("multiscale", UserInput(0.5), sig=sig)[0]
+    stopped = step("multiscale", UserInput(0.5), sig=sig, stop_radius_rad=0.01)[0]
+    assert_allclose(stopped[[1, 2]], 0.1 * free[[1, 2]])
+
+
+def test_automation_cap_and_safety_filter_still_apply() -> None:
+    s = DPCC.replace(automation_speed_cap_rad_s=0.05)
+    v, _, _, _ = step("multiscale", UserInput(0.5), sig=signals(pred=ANGLES + 1.0), settings_=s, speed_gain=4.0)
+    assert np.abs(v[[1, 2]]).max() == pytest.approx(0.05)
+    # A non-finite prediction reaches the safety filter, which holds the arm.
+    bad = signals(pred=np.array([np.nan, np.nan, np.nan]))
+    v, _, _, _ = step("blend", UserInput(0.5), sig=bad)
+    f = SafetyFilter(np.full(3, -1.0), np.full(3, 1.0), np.full(3, 1.0), 1 / 30)
+    assert_array_equal(f.apply(v, ANGLES), 0.0)
+
+
+def test_outputs_for_the_dashboard() -> None:
+    v, _, _, out = step("blend", UserInput(0.5), sig=signals(sd=0.01))
+    assert out.strength[0] == 0.0 and out.target_rad[0] == ANGLES[0]  # the attended joint is the user's
+    assert np.all((out.strength >= 0) & (out.strength <= 1)) and np.all((out.confidence >= 0) & (out.confidence <= 1))
+    assert_allclose(out.target_rad[1:], PRED[1:])
+    assert np.all(out.horizon_steps[1:] >= 5) and np.all(out.horizon_steps[1:] <= 80)
+    assert_array_equal(out.velocity_rad_s, v)
+
+
+# -- selection and parameters ---------------------------------------------------------
+def test_selection_validates_names_and_ranges_with_clear_messages() -> None:
+    with pytest.raises(ValueError, match="unknown assist 'nope'.*recommended"):
+        select_assist("nope")
+    with pytest.raises(ValueError, match="no parameter.*'k'"):
+        select_assist("confidence", {"k": 0.1})
+    with pytest.raises(ValueError, match=r"gain must be in \[0, 4\], got 5"):
+        select_assist("confidence", {"gain": 5})
+    for bad in (float("nan"), float("inf"), True, "1"):
+        with pytest.raises(ValueError, match="sd_floor_rad must be"):
+            select_assist("multiscale", {"sd_floor_rad": bad})
+    sel = select_assist("recommended", {"gain": 2})
+    assert sel.strategy_name in ASSISTS and sel.params.gain == 2.0
+    assert sel.to_dict()["name"] == "recommended"
+    assert select_assist().strategy_name == "paper"
+
+
+def test_every_strategy_is_registered_with_a_summary() -> None:
+    assert {"none", "paper", "confidence", "multiscale", "blend"} <= set(ASSISTS)
+    assert "recommended" in assist_names()
+    for s in ASSISTS.values():
+        assert s.summary and s.params_type() == s.params_type()
