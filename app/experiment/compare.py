@@ -165,21 +165,25 @@ def branch_run(run: Run) -> Run:
 
 
 def compare_seed(task: str, seed: int, assists: list[tuple[str, dict[str, float]]],
-                 n_train: int, n_assist: int) -> dict[str, Any]:
-    """Train once for ``seed``, then run every assistance from a copy of that state."""
+                 n_train: int, n_assist: int, labels: list[str] | None = None) -> dict[str, Any]:
+    """Train once for ``seed``, then run every assistance from a copy of that state.
+
+    Results are keyed by ``labels`` (default: the assistance names), so that one
+    strategy can be compared with itself under several parameters.
+    """
     cfg = ExperimentConfig(task=task, train_circuits=n_train, dpcc_circuits=n_assist, seed=seed)
     run = build_run(cfg, learn_assist=True)
     ok = run_circuits(run, n_train)
     out: dict[str, Any] = {"seed": seed, "completed": {"tpc": ok}, "tpc": circuit_measures(run, "tpc"),
                            "assists": {}}
     records, run.records = run.records, []  # the copies need not carry the training log
-    for name, params in assists:
+    for label, (name, params) in zip(labels or [a for a, _ in assists], assists, strict=True):
         branch = branch_run(run)
         branch.cfg = replace(cfg, assist=name, assist_params=params)
         branch.session.set_assist(select_assist(name, params))
         done = ok and run_circuits(branch, n_train + n_assist)
-        out["completed"][name] = done
-        out["assists"][name] = circuit_measures(branch, "dpcc")
+        out["completed"][label] = done
+        out["assists"][label] = circuit_measures(branch, "dpcc")
     run.records = records
     return out
 
