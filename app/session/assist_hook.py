@@ -65,6 +65,33 @@ class AssistHook:
         self.signals = None
         self._ensure_learner()
 
+    # -- checkpoints: keys prefixed "assist_" in the session's checkpoint --------------------
+    def state_dict(self) -> dict[str, np.ndarray]:
+        if self.learner is None:
+            return {}
+        return {f"assist_{k}": v for k, v in self.learner.state_dict().items()}
+
+    def prepare_load(self, data: dict[str, np.ndarray]) -> AssistLearner | None:
+        """A learner loaded from a checkpoint's ``assist_*`` arrays (None if it has none);
+        ValueError if they do not fit. Nothing in the session changes yet."""
+        sub = {k[len("assist_"):]: v for k, v in data.items() if k.startswith("assist_")}
+        if not sub:
+            return None
+        f = self.features
+        learner = AssistLearner(f.n_features, self.lo_rad, alpha=self.alpha, lam=self.lam,
+                                n_active=f.n_active_nominal, config=self.config)
+        try:
+            learner.load_state_dict(sub)
+        except KeyError as e:
+            raise ValueError(f"missing {e.args[0]!r}") from None
+        return learner
+
+    def finish_load(self, learner: AssistLearner | None) -> None:
+        """Install what :meth:`prepare_load` built (a checkpoint without one keeps the current)."""
+        if learner is not None:
+            self.learner = learner
+            self.signals = None
+
     def learn(self, prev_active: np.ndarray | None, active: np.ndarray, angles_rad: np.ndarray,
               learning: bool) -> None:
         """Advance the learner on the session's transition ``prev_active -> active``."""

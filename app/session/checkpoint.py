@@ -57,6 +57,8 @@ def save_checkpoint(session: "Session", path: str | Path) -> Path:
         "prev_active": np.array([], dtype=np.int64) if session._prev_active is None else session._prev_active,
         "meta": np.frombuffer(json.dumps(_meta(session)).encode(), dtype=np.uint8),
     }
+    # The assistance learner (GVF bank and confidence terms), when the session has one.
+    arrays.update(session.assist.state_dict())
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -108,8 +110,13 @@ def load_checkpoint(session: "Session", path: str | Path) -> dict[str, Any]:
         )
     except (KeyError, ValueError) as e:
         raise CheckpointError(f"checkpoint {path}: bad learner settings ({e})") from None
+    try:
+        assist_state = session.assist.prepare_load(data)
+    except ValueError as e:
+        raise CheckpointError(f"checkpoint {path}: assistance learner does not fit ({e})") from None
     session.set_learner(learner)
     session.td.load_state_dict(state)
+    session.assist.finish_load(assist_state)
     tr = data["feature_traces"]
     session.features.traces = None if np.isnan(tr).any() else tr.astype(np.float64)
     pa = data["prev_active"]

@@ -94,3 +94,36 @@ def test_assist_learner_refuses_a_mismatched_checkpoint() -> None:
     state["bank_horizons_steps"] = np.array([1, 2, 3])
     with pytest.raises(ValueError, match="horizons"):
         _learner(feats).load_state_dict(state)
+
+
+def test_session_checkpoint_carries_the_assist_learner(tmp_path) -> None:
+    from app.arms.config import load_arm_config
+    from app.arms.sim import SimulatedArm
+    from app.control.assist import select_assist
+    from app.session.checkpoint import load_checkpoint, save_checkpoint
+    from app.session.clock import SimClock
+    from app.session.session import Session
+    from app.tasks import load_task
+    from app.control.controller import UserInput
+
+    def session() -> Session:
+        task = load_task("waypoints")
+        clock = SimClock()
+        arm = load_arm_config("bento_arm")
+        q0 = np.zeros(arm.n_joints)
+        q0[[arm.index(j) for j in task.joints]] = task.start_rad
+        b = SimulatedArm(arm, clock=clock, initial_rad=q0)
+        b.connect()
+        return Session(b, task, clock, assist=select_assist("recommended"))
+
+    a = session()
+    for i in range(200):
+        a.step(UserInput(0.6 if (i // 50) % 2 else -0.6, toggle=i == 100))
+        a.clock.advance(1 / 30)
+    save_checkpoint(a, tmp_path / "c.npz")
+    b = session()
+    load_checkpoint(b, tmp_path / "c.npz")
+    sa, sb = a.assist.learner.state_dict(), b.assist.learner.state_dict()
+    assert set(sa) == set(sb)
+    for k in sa:
+        assert_allclose(sb[k], sa[k], rtol=0, atol=1e-15)
