@@ -198,3 +198,11 @@ def test_every_strategy_is_registered_with_a_summary() -> None:
     assert "recommended" in assist_names()
     for s in ASSISTS.values():
         assert s.summary and s.params_type() == s.params_type()
+
+
+def test_horizon_exponent_zero_drives_toward_the_blended_target() -> None:
+    p = np.stack([ANGLES + 0.01, ANGLES + 0.4], axis=1)
+    sig = AssistSignals((5, 80), p, np.zeros_like(p), np.zeros_like(p), 1e9)
+    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig, horizon_exponent=0.0)
+    assert_allclose(v[1:], (out.target_rad[1:] - ANGLES[1:]) * 30 * 0.1)
+    assert_allclose(out.target_rad[1:], ANGLES[1:] + 0.205)

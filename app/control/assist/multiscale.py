@@ -10,10 +10,12 @@ and these are blended with weights that trust a horizon where its return is
 predictable (inverse variance, Modayil et al.'s nexting at many timescales):
 
     w_{j,h} ∝ (h / h_p)^long_bias / (sd_{j,h}^2 + sd_floor^2),     h_min <= h <= h_max,
-    V_j     = speed_gain * k h_p * sum_h w_{j,h} u_{j,h},
+    V_j     = speed_gain * k r * sum_h w_{j,h} (P_{j,h} - theta_j) (h_p / h)^beta,
 
-``h_p`` the paper's horizon: with the paper's horizon alone this is exactly Eq. 1
-(``k h_p (P - theta) r / h_p = (P - theta) r k``). Long horizons win on a predictable
+``h_p`` the paper's horizon, ``beta`` the ``horizon_exponent``: with ``beta = 1`` each
+horizon contributes the mean velocity it predicts, ``k h_p u_{j,h}``; with ``beta = 0``
+the joint is driven by Eq. 1 toward the blended target. With the paper's horizon alone
+either is exactly Eq. 1 (``(P - theta) r k``). Long horizons win on a predictable
 stretch (the maze's diagonal), short ones where the far future is uncertain (corners,
 waypoints). Optionally the assistance fades as the shortest horizon predicts the joint
 coming to rest (``stop_radius_rad``): near a target it stops pushing.
@@ -40,6 +42,7 @@ class MultiscaleParams(AssistParams):
     long_bias: float = param(0.0, -4.0, 4.0, "weight exponent of h / h_paper: > 0 favours long horizons")
     speed_gain: float = param(1.0, 0.0, 4.0, "velocity gain, times k h_paper (1: Eq. 1 at the paper's horizon)")
     stop_radius_rad: float = param(0.0, 0.0, 0.5, "fade out when the shortest horizon predicts less motion than this (0: off)")
+    horizon_exponent: float = param(1.0, 0.0, 1.0, "beta: 1 = each horizon's mean velocity, 0 = Eq. 1 toward the blended target")
 
 
 def blend_horizons(inp: AssistInputs, p: MultiscaleParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -54,11 +57,12 @@ def blend_horizons(inp: AssistInputs, p: MultiscaleParams) -> tuple[np.ndarray, 
     q = inp.angles_rad[:, None]
     hp = np.asarray(inp.paper_horizon_steps, dtype=np.float64)[:, None]
     s = inp.settings
-    u = (sig.prediction_rad - q) * (s.rate_hz / h[None, :])
-    w = (h[None, :] / hp) ** p.long_bias / (sig.return_sd_rad ** 2 + p.sd_floor_rad ** 2)
+    ratio = hp / h[None, :]
+    u = (sig.prediction_rad - q) * ratio ** p.horizon_exponent
+    w = ratio ** -p.long_bias / (sig.return_sd_rad ** 2 + p.sd_floor_rad ** 2)
     w = np.where(use[None, :], w, 0.0)
     w = w / w.sum(axis=1, keepdims=True)
-    v = p.speed_gain * s.k * hp[:, 0] * (w * u).sum(axis=1)
+    v = (p.speed_gain * s.k * s.rate_hz) * (w * u).sum(axis=1)
     if p.stop_radius_rad > 0.0:
         i0 = int(np.flatnonzero(use)[0])
         v = v * np.clip(np.abs(sig.prediction_rad[:, i0] - inp.angles_rad) / p.stop_radius_rad, 0.0, 1.0)
