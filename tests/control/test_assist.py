@@ -206,3 +206,13 @@ def test_horizon_exponent_zero_drives_toward_the_blended_target() -> None:
     v, _, _, out = step("multiscale", UserInput(0.5), sig=sig, horizon_exponent=0.0)
     assert_allclose(v[1:], (out.target_rad[1:] - ANGLES[1:]) * 30 * 0.1)
     assert_allclose(out.target_rad[1:], ANGLES[1:] + 0.205)
+
+
+def test_consensus_moves_only_as_far_as_every_horizon_agrees() -> None:
+    sd0 = np.zeros((3, 2))
+    agree = AssistSignals((20, 40), np.stack([ANGLES + 0.02, ANGLES + 0.08], axis=1), sd0, sd0, 1e9)
+    v, _, _, _ = step("multiscale", UserInput(0.5), sig=agree, consensus=1.0)
+    assert_allclose(v[1:], 0.1 * 30 * min(0.02, 0.08 * 20 / 40))  # the smaller proposal
+    split = AssistSignals((20, 40), np.stack([ANGLES - 0.01, ANGLES + 0.08], axis=1), sd0, sd0, 1e9)
+    v, _, _, _ = step("multiscale", UserInput(0.5), sig=split, consensus=1.0)
+    assert_array_equal(v[1:], 0.0)  # a corner ahead: the horizons disagree

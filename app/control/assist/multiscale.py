@@ -20,6 +20,17 @@ stretch (the maze's diagonal), short ones where the far future is uncertain (cor
 waypoints). Optionally the assistance fades as the shortest horizon predicts the joint
 coming to rest (``stop_radius_rad``): near a target it stops pushing.
 
+Consensus (``consensus`` kappa in [0, 1]): on a straight stretch every horizon predicts
+the same velocity; before a corner the short horizons say "stay" while the long ones
+already turn (the corner cut of the paper's 4 s predictions, Fig. 3b). The consensus
+velocity is the smallest of the horizons' proposals when they all agree in sign, and 0
+when they do not,
+
+    V_j^cons = speed_gain * k r * minabs_h (P_{j,h} - theta_j) (h_p / h)^beta   (0 unless one sign),
+    V_j      = (1 - kappa) V_j^blend + kappa V_j^cons,
+
+so the joint moves only as far as every timescale agrees it will.
+
 Horizon in use: ``sum_h w_h h``; target: ``sum_h w_h P_h``.
 """
 
@@ -42,6 +53,7 @@ class MultiscaleParams(AssistParams):
     long_bias: float = param(0.0, -4.0, 4.0, "weight exponent of h / h_paper: > 0 favours long horizons")
     speed_gain: float = param(1.0, 0.0, 4.0, "velocity gain, times k h_paper (1: Eq. 1 at the paper's horizon)")
     stop_radius_rad: float = param(0.0, 0.0, 0.5, "fade out when the shortest horizon predicts less motion than this (0: off)")
+    consensus: float = param(0.0, 0.0, 1.0, "kappa: share of the horizons' consensus (smallest agreeing proposal) in the velocity")
     horizon_exponent: float = param(1.0, 0.0, 1.0, "beta: 1 = each horizon's mean velocity, 0 = Eq. 1 toward the blended target")
 
 
@@ -62,7 +74,13 @@ def blend_horizons(inp: AssistInputs, p: MultiscaleParams) -> tuple[np.ndarray, 
     w = ratio ** -p.long_bias / (sig.return_sd_rad ** 2 + p.sd_floor_rad ** 2)
     w = np.where(use[None, :], w, 0.0)
     w = w / w.sum(axis=1, keepdims=True)
-    v = (p.speed_gain * s.k * s.rate_hz) * (w * u).sum(axis=1)
+    v = (w * u).sum(axis=1)
+    if p.consensus > 0.0:
+        uu = u[:, use]
+        lo, hi = uu.min(axis=1), uu.max(axis=1)
+        cons = np.where(lo > 0.0, lo, np.where(hi < 0.0, hi, 0.0))
+        v = (1.0 - p.consensus) * v + p.consensus * cons
+    v = (p.speed_gain * s.k * s.rate_hz) * v
     if p.stop_radius_rad > 0.0:
         i0 = int(np.flatnonzero(use)[0])
         v = v * np.clip(np.abs(sig.prediction_rad[:, i0] - inp.angles_rad) / p.stop_radius_rad, 0.0, 1.0)
