@@ -44,7 +44,8 @@ def _compare_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "ideal path: mean, stdev, 95%% interval over seeds) and a bar chart to --out.",
     )
     p.add_argument("--task", default="maze", help="a built-in layout name or PATH to a layout JSON")
-    p.add_argument("--assists", default="paper,recommended", help="comma-separated assistances (see experiment --list-assists)")
+    p.add_argument("--assists", default="paper,recommended",
+                   help="comma-separated assistances (see experiment --list-assists)")
     p.add_argument("--seeds", default="5", help="N (seeds 0..N-1), A-B, or a comma-separated list")
     p.add_argument("--out", type=Path, default=Path("runs/compare"), help="output folder")
     p.add_argument("--json", action="store_true", help="print exactly the compare.json document on stdout")

@@ -110,13 +110,14 @@ def circuit_measures(run: Run, phase: str, *, from_record: int = 0) -> dict[str,
     still = sig <= run.session.control.deadband
     toggling = tog.copy()
     w = int(round(_TOGGLE_WINDOW_S * rate))
-    for i in np.flatnonzero(tog):
+    n = len(recs)
+    for i in np.flatnonzero(tog).tolist():
         j = i - 1
         while j >= max(0, i - w) and still[j] and not tog[j]:
             toggling[j] = True
             j -= 1
         j = i + 1
-        while j < min(len(recs), i + 1 + w) and still[j] and not tog[j]:
+        while j < min(n, i + 1 + w) and still[j] and not tog[j]:
             toggling[j] = True
             j += 1
     step_len = np.r_[0.0, np.hypot.reduce(np.diff(q, axis=0), axis=1)]

@@ -20,7 +20,7 @@ def bar_chart(doc: dict[str, Any], path: Path) -> Path:
     names = list(doc["rows"])
     metrics = doc["metrics"]
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.6))
-    colors = plt.get_cmap("tab10").colors
+    colors = [plt.get_cmap("tab10")(i) for i in range(10)]
     for ax, m in zip(axes, metrics, strict=True):
         means, errs = [], []
         for n in names:

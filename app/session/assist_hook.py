@@ -28,10 +28,11 @@ class AssistHook:
 
     def __init__(self, features: FeatureVector, lo_rad: np.ndarray, *, alpha: float, lam: float,
                  selection: AssistSelection | None = None, learn: bool | None = None,
-                 config: AssistLearnerConfig = AssistLearnerConfig()) -> None:
+                 config: AssistLearnerConfig | None = None) -> None:
         self.features = features
         self.lo_rad = np.asarray(lo_rad, dtype=np.float64).copy()
-        self.alpha, self.lam, self.config = alpha, lam, config
+        self.alpha, self.lam = alpha, lam
+        self.config = config if config is not None else AssistLearnerConfig()
         self.force_learn = bool(learn)
         self.selection = selection if selection is not None else select_assist("paper")
         self.learner: AssistLearner | None = None

@@ -30,7 +30,10 @@ def signals(pred: np.ndarray | None = None, sd: float = 0.0, err: float = 0.0, v
     return AssistSignals(horizons, p, np.full(shape, sd), np.full(shape, err), visits)
 
 
-def step(name: str, user: UserInput, state: ControllerState = ControllerState(), t_s: float = 10.0,
+REST = ControllerState()
+
+
+def step(name: str, user: UserInput, state: ControllerState = REST, t_s: float = 10.0,
          sig: AssistSignals | None = None, settings_: ControlSettings = DPCC, **params: float):
     return assist_step(ANGLES, PRED, H_PAPER, signals() if sig is None else sig, user, state, settings_, t_s,
                        select_assist(name, params))

@@ -43,7 +43,7 @@ def test_compare_writes_table_chart_and_json(compared: tuple[Path, dict]) -> Non
     assert doc["seeds"] == [0, 1] and doc["protocol"] == {"train_circuits": 2, "assisted_circuits": 1}
     assert list(doc["rows"]) == ["tpc", "none", "paper", "recommended"]
     assert doc["assists"]["recommended"]["name"] == "recommended"
-    for name, row in doc["rows"].items():
+    for row in doc["rows"].values():
         for m in doc["metrics"]:
             s = row[m]
             assert s["n"] == 2 and s["ci95"][0] <= s["mean"] <= s["ci95"][1]

@@ -31,5 +31,5 @@ def paper_step(inp: AssistInputs, params: PaperParams) -> AssistOutput:
     return AssistOutput(v, ones, ones, np.asarray(inp.paper_horizon_steps, dtype=np.float64), inp.prediction_rad)
 
 
-PAPER = Strategy("paper", "the paper's DPCC (Eq. 1): move toward the 20-step prediction at gain k (reproduction default)",
-                 PaperParams, paper_step, needs_signals=False)
+PAPER = Strategy("paper", "the paper's DPCC (Eq. 1): move toward the 20-step prediction at gain k "
+                 "(reproduction default)", PaperParams, paper_step, needs_signals=False)

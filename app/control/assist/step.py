@@ -75,6 +75,7 @@ def assist_step(
     auto[state.attended] = v[state.attended]
     # The attended joint is the user's: no assistance shown for it.
     att = state.attended
-    strength, conf, hor, tgt = out.strength.copy(), out.confidence.copy(), out.horizon_steps.copy(), out.target_rad.copy()
+    strength, conf = out.strength.copy(), out.confidence.copy()
+    hor, tgt = out.horizon_steps.copy(), out.target_rad.copy()
     strength[att], conf[att], hor[att], tgt[att] = 0.0, 0.0, 0.0, angles_rad[att]
     return auto, state, StepInfo(False, moving, True, u), AssistOutput(auto, strength, conf, hor, tgt)
