@@ -219,3 +219,12 @@ def test_consensus_moves_only_as_far_as_every_horizon_agrees() -> None:
     split = AssistSignals((20, 40), np.stack([ANGLES - 0.01, ANGLES + 0.08], axis=1), sd0, sd0, 1e9)
     v, _, _, _ = step("multiscale", UserInput(0.5), sig=split, consensus=1.0)
     assert_array_equal(v[1:], 0.0)  # a corner ahead: the horizons disagree
+
+
+def test_confidence_can_gate_on_another_horizons_spread() -> None:
+    sd = np.array([[0.0, 0.0, 0.3]] * 3)  # only the 80-step return is uncertain
+    sig = AssistSignals(HORIZONS, signals().prediction_rad, sd, np.zeros_like(sd), 1e9)
+    paper = step("paper", UserInput(0.5))[0]
+    assert_allclose(step("confidence", UserInput(0.5), sig=sig)[0], paper)
+    gated = step("confidence", UserInput(0.5), sig=sig, sd_horizon_steps=80)[0]
+    assert np.abs(gated[1:]).max() < 0.02 * np.abs(paper[1:]).max()

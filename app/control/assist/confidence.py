@@ -7,10 +7,11 @@ TPC". Per unattended joint ``j``
     c_j = T(c_sd(sd_j) * c_n(nbar) * c_e(err_j))           (terms: confidence_terms)
     V_j = c_j * gain * (P_j - theta_j) r k                  (Eq. 1 scaled by c_j)
 
-with ``sd_j`` and ``err_j`` those of the bank GVF at the paper's horizon (the nearest
-bank horizon), ``P_j`` the session's own prediction and ``T`` the threshold. At full
-confidence with ``gain = 1`` this is the paper's command; at zero confidence nothing
-moves (plain TPC). Without learned signals the confidence is 0.
+with ``sd_j`` the return spread of the bank GVF at ``sd_horizon_steps`` (0: the
+paper's horizon; a longer one sees a corner or a waypoint coming sooner), ``err_j`` the
+recent error at the paper's horizon (the nearest bank horizon each), ``P_j`` the
+session's own prediction and ``T`` the threshold. At full confidence with ``gain = 1``
+this is the paper's command; at zero confidence nothing moves (plain TPC). Without learned signals the confidence is 0.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ class ConfidenceParams(AssistParams):
     error_scale_rad: float = param(0.0, 0.0, 1.0, "recent prediction error at which the error term is 1/2 (0: off)")
     threshold: float = param(0.0, 0.0, 0.95, "confidence below this: no assistance; above: rescaled to [0, 1]")
     gain: float = param(1.0, 0.0, 4.0, "gain at full confidence, times the session's k (1: the paper's)")
+    sd_horizon_steps: float = param(0.0, 0.0, 1000.0,
+                                    "bank horizon whose return spread gates (0: the paper's horizon)")
 
 
 def confidence_at(inp: AssistInputs, p: ConfidenceParams, h_index: np.ndarray | int) -> np.ndarray:
@@ -43,7 +46,9 @@ def confidence_at(inp: AssistInputs, p: ConfidenceParams, h_index: np.ndarray | 
     if sig is None:
         return np.zeros(n)
     rows = np.arange(n)
-    c = (spread_term(sig.return_sd_rad[rows, h_index], p.sd_scale_rad)
+    sd_ix = (h_index if p.sd_horizon_steps <= 0.0
+             else nearest_horizon(sig.horizons_steps, np.full(n, p.sd_horizon_steps)))
+    c = (spread_term(sig.return_sd_rad[rows, sd_ix], p.sd_scale_rad)
          * error_term(sig.recent_error_rad[rows, h_index], p.error_scale_rad)
          * familiarity_term(sig.visit_count, p.visit_scale))
     return with_threshold(c, p.threshold)
