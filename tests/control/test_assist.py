@@ -141,21 +141,23 @@ def test_multiscale_trusts_the_predictable_horizon() -> None:
     p = np.stack([ANGLES, ANGLES + 0.4], axis=1)
     sd = np.array([[0.2, 0.001]] * 3)
     sig = AssistSignals((5, 80), p, sd, np.zeros_like(p), 1e9)
-    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig)
+    wide = {"h_min_steps": 5, "h_max_steps": 120, "consensus": 0.0}
+    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig, **wide)
     long_only = 0.1 * 20 * 0.4 * 30 / 80  # k h_p (P_80 - theta) r / 80
     assert v[2] == pytest.approx(long_only, rel=0.01)
     assert out.horizon_steps[2] == pytest.approx(80, rel=0.01)
     # And the other way round.
     sig = AssistSignals((5, 80), p, sd[:, ::-1].copy(), np.zeros_like(p), 1e9)
-    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig)
+    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig, **wide)
     assert abs(v[2]) < 0.01 * long_only and out.horizon_steps[2] == pytest.approx(5, abs=0.5)
 
 
 def test_stop_radius_fades_out_near_a_predicted_stop() -> None:
     p = np.stack([ANGLES + 0.001, ANGLES + 0.2], axis=1)
     sig = AssistSignals((5, 80), p, np.zeros_like(p), np.zeros_like(p), 1e9)
-    free = step("multiscale", UserInput(0.5), sig=sig)[0]
-    stopped = step("multiscale", UserInput(0.5), sig=sig, stop_radius_rad=0.01)[0]
+    wide = {"h_min_steps": 5, "h_max_steps": 120}
+    free = step("multiscale", UserInput(0.5), sig=sig, **wide)[0]
+    stopped = step("multiscale", UserInput(0.5), sig=sig, stop_radius_rad=0.01, **wide)[0]
     assert_allclose(stopped[[1, 2]], 0.1 * free[[1, 2]])
 
 
@@ -171,7 +173,7 @@ def test_automation_cap_and_safety_filter_still_apply() -> None:
 
 
 def test_outputs_for_the_dashboard() -> None:
-    v, _, _, out = step("blend", UserInput(0.5), sig=signals(sd=0.01))
+    v, _, _, out = step("blend", UserInput(0.5), sig=signals(sd=0.01), h_min_steps=5, h_max_steps=80)
     assert out.strength[0] == 0.0 and out.target_rad[0] == ANGLES[0]  # the attended joint is the user's
     assert np.all((out.strength >= 0) & (out.strength <= 1)) and np.all((out.confidence >= 0) & (out.confidence <= 1))
     assert_allclose(out.target_rad[1:], PRED[1:])
@@ -206,7 +208,8 @@ def test_every_strategy_is_registered_with_a_summary() -> None:
 def test_horizon_exponent_zero_drives_toward_the_blended_target() -> None:
     p = np.stack([ANGLES + 0.01, ANGLES + 0.4], axis=1)
     sig = AssistSignals((5, 80), p, np.zeros_like(p), np.zeros_like(p), 1e9)
-    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig, horizon_exponent=0.0)
+    v, _, _, out = step("multiscale", UserInput(0.5), sig=sig, horizon_exponent=0.0, h_min_steps=5,
+                        h_max_steps=120, consensus=0.0)
     assert_allclose(v[1:], (out.target_rad[1:] - ANGLES[1:]) * 30 * 0.1)
     assert_allclose(out.target_rad[1:], ANGLES[1:] + 0.205)
 
@@ -214,10 +217,10 @@ def test_horizon_exponent_zero_drives_toward_the_blended_target() -> None:
 def test_consensus_moves_only_as_far_as_every_horizon_agrees() -> None:
     sd0 = np.zeros((3, 2))
     agree = AssistSignals((20, 40), np.stack([ANGLES + 0.02, ANGLES + 0.08], axis=1), sd0, sd0, 1e9)
-    v, _, _, _ = step("multiscale", UserInput(0.5), sig=agree, consensus=1.0)
+    v, _, _, _ = step("multiscale", UserInput(0.5), sig=agree, consensus=1.0, h_min_steps=20)
     assert_allclose(v[1:], 0.1 * 30 * min(0.02, 0.08 * 20 / 40))  # the smaller proposal
     split = AssistSignals((20, 40), np.stack([ANGLES - 0.01, ANGLES + 0.08], axis=1), sd0, sd0, 1e9)
-    v, _, _, _ = step("multiscale", UserInput(0.5), sig=split, consensus=1.0)
+    v, _, _, _ = step("multiscale", UserInput(0.5), sig=split, consensus=1.0, h_min_steps=20)
     assert_array_equal(v[1:], 0.0)  # a corner ahead: the horizons disagree
 
 

@@ -7,8 +7,7 @@ weighted like the blend itself:
     c_j = T( c_n(nbar) * sum_h w_{j,h} c_sd(sd_{j,h}) c_e(err_{j,h}) ),
     V_j = c_j * gain * V_j^multiscale.
 
-``recommended`` is this strategy with the parameters that measured best
-(:data:`app.control.assist.registry.ALIASES`).
+(``recommended`` is another combination: :data:`app.control.assist.registry.ALIASES`.)
 """
 
 from __future__ import annotations

@@ -47,14 +47,14 @@ __all__ = ["MultiscaleParams", "MULTISCALE", "blend_horizons"]
 
 @dataclass(frozen=True)
 class MultiscaleParams(AssistParams):
-    h_min_steps: float = param(5.0, 1.0, 1000.0, "shortest bank horizon used (steps)")
-    h_max_steps: float = param(120.0, 1.0, 1000.0, "longest bank horizon used (steps)")
+    h_min_steps: float = param(10.0, 1.0, 1000.0, "shortest bank horizon used (steps)")
+    h_max_steps: float = param(40.0, 1.0, 1000.0, "longest bank horizon used (steps)")
     sd_floor_rad: float = param(0.01, 1e-4, 1.0, "return spread below which horizons weigh alike")
     long_bias: float = param(0.0, -4.0, 4.0, "weight exponent of h / h_paper: > 0 favours long horizons")
     speed_gain: float = param(1.0, 0.0, 4.0, "velocity gain, times k h_paper (1: Eq. 1 at the paper's horizon)")
     stop_radius_rad: float = param(0.0, 0.0, 0.5,
                                    "fade out when the shortest horizon predicts less motion than this (0: off)")
-    consensus: float = param(0.0, 0.0, 1.0,
+    consensus: float = param(1.0, 0.0, 1.0,
                              "kappa: share of the horizons' consensus (smallest agreeing proposal) in the velocity")
     horizon_exponent: float = param(1.0, 0.0, 1.0,
                                     "beta: 1 = each horizon's mean velocity, 0 = Eq. 1 toward the blended target")

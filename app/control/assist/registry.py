@@ -29,7 +29,9 @@ __all__ = ["ASSISTS", "ALIASES", "AssistSelection", "select_assist", "assist_nam
 ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND)}
 
 ALIASES: dict[str, tuple[str, dict[str, float]]] = {
-    "recommended": ("blend", {}),
+    # Eq. 1 at the paper's horizon, gated by the spread of the 120-step return: the long
+    # horizon sees a corner coming before the 20-step prediction cuts it (docs/assistance.md).
+    "recommended": ("confidence", {"sd_scale_rad": 0.03, "sd_horizon_steps": 120.0}),
 }
 """Alias -> (strategy, parameter overrides on its defaults)."""
 
