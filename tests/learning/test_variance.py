@@ -28,39 +28,38 @@ def _cumulant(s: int, rng: np.random.Generator) -> float:
     return float(MEAN_C[s] + NOISE_SD[s] * rng.standard_normal())
 
 
-def monte_carlo_variance(n_returns: int = 4000, seed: int = 1) -> np.ndarray:
+def monte_carlo_variance(n_returns: int = 20_000, seed: int = 1) -> np.ndarray:
+    """Var of the discounted return from each state, from ``n_returns`` sampled returns."""
     rng = np.random.default_rng(seed)
     horizon = int(np.log(1e-6) / np.log(GAMMA))
     out = np.zeros(N_STATES)
     for s0 in range(N_STATES):
+        s = np.full(n_returns, s0)
         g = np.zeros(n_returns)
-        for i in range(n_returns):
-            s, disc, total = s0, 1.0, 0.0
-            for _ in range(horizon):
-                s = _next(s, rng)
-                total += disc * _cumulant(s, rng)
-                disc *= GAMMA
-            g[i] = total
+        for k in range(horizon):
+            right = rng.random(n_returns) < P_RIGHT[s]
+            s = np.where(right, (s + 1) % N_STATES, (s - 1) % N_STATES)
+            g += GAMMA**k * (MEAN_C[s] + NOISE_SD[s] * rng.standard_normal(n_returns))
         out[s0] = g.var()
     return out
 
 
 def test_variance_learner_matches_monte_carlo_on_a_chain() -> None:
     rng = np.random.default_rng(0)
-    alpha = 0.02
+    alpha = 0.03
     value = TrueOnlineTD(N_STATES, 1, alpha, 0.9, GAMMA)
     var = ReturnVariance(N_STATES, np.array([GAMMA]), alpha, 0.9)
     s = 0
     states = [np.array([i]) for i in range(N_STATES)]
     total, n_avg = np.zeros(N_STATES), 0
-    for t in range(120_000):
+    for t in range(60_000):
         s2 = _next(s, rng)
         c = _cumulant(s2, rng)
         a, a2 = np.array([s]), np.array([s2])
         value.update(a, np.array([c]), a2, assume_unique=True)
         var.update(a, value.delta, a2)
         s = s2
-        if t >= 30_000 and t % 10 == 0:  # average out the constant-step-size noise (Polyak)
+        if t >= 10_000 and t % 10 == 0:  # average out the constant-step-size noise (Polyak)
             total += [float(var.td.predict(x, assume_unique=True)[0]) for x in states]
             n_avg += 1
     j = total / n_avg
