@@ -252,6 +252,14 @@ class TrueOnlineTD:
         """TD error of the last update (eq. 2), one per GVF (a copy)."""
         return self._vec[DELTA].copy()
 
+    @delta.setter
+    def delta(self, value: np.ndarray) -> None:
+        """Set the last TD error (a learner cloned from a checkpoint reports its source's)."""
+        v = np.asarray(value, dtype=np.float64)
+        if v.shape != (self.n_gvfs,):
+            raise ValueError(f"delta of shape {v.shape}, expected ({self.n_gvfs},)")
+        self._vec[DELTA] = v
+
     @property
     def v_old(self) -> np.ndarray | None:
         """``w_{t-1}^T phi_t`` for the next update (None at the start of a stream; a copy)."""

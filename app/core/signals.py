@@ -1,0 +1,27 @@
+"""Types shared by the learning and control layers (neither imports the other).
+
+:class:`AssistSignals` is what the assistance learner (:mod:`app.learning.assist_learner`)
+hands the assistance strategies (:mod:`app.control.assist`) at each step.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["AssistSignals"]
+
+
+class AssistSignals(NamedTuple):
+    """The learned inputs of an assistance strategy at one step."""
+
+    horizons_steps: tuple[int, ...]
+    prediction_rad: np.ndarray
+    """Bank predictions, shape ``(n_joints, n_horizons)``."""
+    return_sd_rad: np.ndarray
+    """Standard deviation of each bank GVF's return, ``sqrt(J)``, same shape."""
+    recent_error_rad: np.ndarray
+    """Recent RMS prediction error of each bank GVF, same shape."""
+    visit_count: float
+    """Mean visit count of the state's tiles (the finer counting coder)."""
