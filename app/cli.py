@@ -96,8 +96,10 @@ def _run_compare(args: argparse.Namespace) -> int:
                             train_circuits=args.train_circuits, assisted_circuits=args.assisted_circuits,
                             workers=args.workers)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return _refuse(str(e))
+    problem = check_output_dir(args.out)  # before the training, not after it
+    if problem:
+        return _refuse(problem)
     doc = compare(cfg)
     paths = write_compare(doc, args.out)
     if args.json:

@@ -325,6 +325,11 @@ def watch_dashboard(supervisor: Supervisor, dashboard: Any) -> None:
 def emergency_hold(loop: Any) -> None:
     """The supervisor's last resort when the orderly stop hangs: stop ticking, hold, close the recording."""
     loop.request_stop()
+    t = loop.thread
+    if t is not None and t is not threading.current_thread():
+        # A tick already under way finishes first (well under a period), so the hold
+        # below is the last command the arm gets.
+        t.join(timeout=0.15)
     try:
         loop.backend.hold()
     finally:

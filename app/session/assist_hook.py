@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.control.assist import AssistOutput, AssistSelection, assist_step, select_assist
-from app.control.controller import ControllerState, StepInfo, UserInput
+from app.control.controller import ControllerState, StepInfo, UserInput, control_step
 from app.control.settings import ControlSettings
 from app.learning.assist_learner import AssistLearner, AssistLearnerConfig, AssistSignals
 from app.learning.features import FeatureVector
@@ -60,6 +60,12 @@ class AssistHook:
             self.learner.bank.td.set_params(alpha=alpha, lam=lam)
             self.learner.variance.td.set_params(alpha=alpha)
 
+    def reset_traces(self) -> None:
+        """Start a new stream (learning resumed): the bank's and the variance's traces too."""
+        if self.learner is not None:
+            self.learner.bank.td.reset_traces()
+            self.learner.variance.td.reset_traces()
+
     def reset(self) -> None:
         """Forget everything learned (a fresh learner if one is needed)."""
         self.learner = None
@@ -81,6 +87,9 @@ class AssistHook:
         f = self.features
         learner = AssistLearner(f.n_features, self.lo_rad, alpha=self.alpha, lam=self.lam,
                                 n_active=f.n_active_nominal, config=self.config)
+        bad = sorted(k for k, v in sub.items() if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all())
+        if bad:
+            raise ValueError(f"non-finite values in {bad}")
         try:
             learner.load_state_dict(sub)
         except KeyError as e:
@@ -88,8 +97,10 @@ class AssistHook:
         return learner
 
     def finish_load(self, learner: AssistLearner | None) -> None:
-        """Install what :meth:`prepare_load` built (a checkpoint without one keeps the current)."""
-        if learner is not None:
+        """Install what :meth:`prepare_load` built (a checkpoint without one keeps the current;
+        a strategy that needs no signals, without ``learn``, installs none: nothing to pay for)."""
+        if learner is not None and (self.force_learn or self.selection.strategy.needs_signals
+                                    or self.learner is not None):
             self.learner = learner
             self.signals = None
 
@@ -106,6 +117,12 @@ class AssistHook:
     def control(self, angles_rad: np.ndarray, prediction_rad: np.ndarray, one_minus_gamma: np.ndarray,
                 user: UserInput, state: ControllerState, settings: ControlSettings,
                 t_s: float) -> tuple[np.ndarray, ControllerState, StepInfo]:
+        if self.selection.strategy_name == "paper":
+            # The reproduction default: the paper's step on plain floats, the same numbers
+            # as assist_step's "paper" bit for bit (tests/control/test_assist.py) at less
+            # than half the cost. Full strength whenever engaged: no output to report.
+            self.output = None
+            return control_step(angles_rad, prediction_rad, user, state, settings, t_s)
         v, state, info, self.output = assist_step(
             angles_rad, prediction_rad, 1.0 / one_minus_gamma, self.signals, user, state, settings, t_s,
             self.selection)

@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.learning.gvf import TrueOnlineTD
+
 if TYPE_CHECKING:
     from app.session.session import Session
 
@@ -110,6 +112,23 @@ def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
         )
     except (KeyError, ValueError) as e:
         raise CheckpointError(f"checkpoint {path}: bad learner settings ({e})") from None
+    # Everything is checked before anything of the session changes.
+    tr = np.asarray(data.get("feature_traces", np.zeros(0)), dtype=np.float64)
+    if tr.shape != (len(session.joints),):
+        raise CheckpointError(f"checkpoint {path}: feature traces of shape {tr.shape} for "
+                              f"{len(session.joints)} joints")
+    pa = np.asarray(data.get("prev_active", np.zeros(0)))
+    n_features = session.features.n_features
+    if pa.size and (pa.ndim != 1 or pa.dtype.kind not in "iu" or int(pa.min()) < 0
+                    or int(pa.max()) >= n_features or np.unique(pa).size != pa.size):
+        raise CheckpointError(f"checkpoint {path}: previous features are not distinct indices in "
+                              f"[0, {n_features})")
+    try:
+        # The learner's own checks (shapes, gamma, lambda, alpha) on a scratch copy first.
+        scratch = TrueOnlineTD(session.td.n_features, session.td.n_gvfs, 0.1, 0.0, 0.0, backend="numpy")
+        scratch.load_state_dict(state)
+    except (KeyError, ValueError) as e:
+        raise CheckpointError(f"checkpoint {path}: learner state does not fit ({e})") from None
     try:
         assist_state = session.assist.prepare_load(data)
     except ValueError as e:
@@ -117,8 +136,6 @@ def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
     session.set_learner(learner)
     session.td.load_state_dict(state)
     session.assist.finish_load(assist_state)
-    tr = data["feature_traces"]
-    session.features.traces = None if np.isnan(tr).any() else tr.astype(np.float64)
-    pa = data["prev_active"]
+    session.features.traces = None if np.isnan(tr).any() else tr
     session._prev_active = None if pa.size == 0 else pa.astype(np.int64)
     return meta

@@ -172,6 +172,7 @@ class Session:
         self.learner_settings = s
         if resume:
             self.td.reset_traces()
+            self.assist.reset_traces()
 
     def reset_learner(self) -> None:
         """Forget everything learned (weights back to the paper's initialisation)."""
@@ -189,14 +190,17 @@ class Session:
         """A session on another (connected) backend that keeps what was learned.
 
         The new session has this one's task, settings, learner weights and feature
-        traces; the limits and the safety filter come from the new arm's config (it
+        traces, and its assistance strategy with what that learned; the limits and the
+        safety filter come from the new arm's config (it
         must have the task's joints: ValueError otherwise). It learns no transition
         across the swap (the next step starts a new stream), and its step count,
         events and controller state start afresh, as for any new session.
         """
         new = Session(backend, self.task, self.clock, control=self.control, learner=self.learner_settings,
-                      features=self.features.config)
+                      features=self.features.config, assist=self.assist.selection,
+                      learn_assist=self.assist.force_learn or None)
         new.td.load_state_dict(self.td.state_dict())
+        new.assist.finish_load(new.assist.prepare_load(self.assist.state_dict()))
         new.features.traces = self.features.traces
         return new
 

@@ -77,6 +77,36 @@ def test_corrupt_checkpoint_is_refused_and_nothing_changes(client: Any, loop: An
     assert (ckpt / "bad.npz").read_bytes() == b"this is not a zip file"  # left in place
 
 
+@pytest.mark.parametrize(("key", "value"), [
+    ("feature_traces", np.zeros(3)),  # a trace per joint: this session has two
+    ("prev_active", np.array([0, 5, 99999])),  # beyond the feature vector
+    ("prev_active", np.array([-1, 5])),  # negative: numpy would wrap round to the last rows
+    ("prev_active", np.array([5, 5])),  # not distinct
+    ("td_gamma", np.array([0.95, 1.5])),  # the learner's own rule
+    ("assist_bank_w", np.full((2049, 12), np.nan)),  # non-finite assistance weights
+])
+def test_a_checkpoint_that_does_not_fit_is_refused_and_nothing_changes(
+        client: Any, loop: Any, tmp_path: Path, step: Any, key: str, value: np.ndarray) -> None:
+    step(15)
+    _freeze(client, step)
+    assert client.post("/api/learner/save", json={"path": "good.npz"}).status_code == 200
+    ckpt = tmp_path / "ckpt"
+    with np.load(ckpt / "good.npz") as z:
+        data = {k: z[k] for k in z.files}
+    data[key] = value
+    np.savez(ckpt / "bad.npz", **data)  # type: ignore[arg-type]
+    before, w0 = client.get("/api/settings").json(), _weights(loop)
+    prev = loop.call(lambda: loop.session._prev_active)
+    r = client.post("/api/learner/load", json={"path": "bad.npz"})
+    assert r.status_code == 422, r.text
+    np.testing.assert_array_equal(_weights(loop), w0)
+    assert client.get("/api/settings").json() == before
+    now = loop.call(lambda: loop.session._prev_active)
+    assert (prev is None and now is None) or np.array_equal(prev, now)
+    step(3)  # and the loop goes on
+    assert loop.thread_error is None
+
+
 def test_checkpoint_of_another_task_is_refused(client: Any, loop: Any) -> None:
     assert client.post("/api/learner/save", json={"path": "wp.npz"}).status_code == 200
     client.put("/api/task", json={"name": "maze"})

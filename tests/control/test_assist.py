@@ -86,7 +86,8 @@ def test_hold_after_toggle_then_assist(name: str) -> None:
 @pytest.mark.parametrize("name", ALL)
 def test_toggle_step_rests_everything_and_tpc_mode_never_assists(name: str) -> None:
     v, _, info, _ = step(name, UserInput(0.8, toggle=True))
-    assert_array_equal(v, 0.0) and info.toggled
+    assert_array_equal(v, 0.0)
+    assert info.toggled
     v, _, info, _ = step(name, UserInput(0.8), settings_=DPCC.replace(mode="tpc"))
     assert_allclose(v, [0.16, 0.0, 0.0])
     assert not info.dpcc_engaged
@@ -202,7 +203,8 @@ def test_every_strategy_is_registered_with_a_summary() -> None:
     assert {"none", "paper", "confidence", "multiscale", "blend"} <= set(ASSISTS)
     assert "recommended" in assist_names()
     for s in ASSISTS.values():
-        assert s.summary and s.params_type() == s.params_type()
+        assert s.summary
+        assert select_assist(s.name).params == s.params_type()  # the defaults validate as they are
 
 
 def test_horizon_exponent_zero_drives_toward_the_blended_target() -> None:

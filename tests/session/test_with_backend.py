@@ -56,3 +56,22 @@ def test_an_arm_without_the_tasks_joints_is_refused() -> None:
     renamed = replace(cfg, joints=tuple(replace(j, name=f"joint{i}") for i, j in enumerate(cfg.joints)))
     with pytest.raises(ValueError, match="unknown joint"):
         s.with_backend(SimulatedArm(renamed, clock=clock))
+
+
+def test_the_assistance_strategy_and_what_it_learned_come_along() -> None:
+    from app.control.assist import select_assist
+
+    clock, task = SimClock(), load_task("maze")
+    s = Session(_arm(clock, task), task, clock, control=ControlSettings(mode="dpcc"),
+                assist=select_assist("recommended"))
+    for _ in range(60):
+        s.step(UserInput(1.0, False))
+        clock.advance(1 / 30)
+    assert s.assist.learner is not None
+    before = s.assist.state_dict()
+    t = s.with_backend(_arm(clock, task))
+    assert t.assist.selection == s.assist.selection
+    after = t.assist.state_dict()
+    assert before.keys() == after.keys() and before
+    for k in before:
+        np.testing.assert_array_equal(after[k], before[k], err_msg=k)
