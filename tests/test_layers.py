@@ -2,13 +2,13 @@
 
 Layers, lowest first (README "How it is built"):
 
-0. ``core``: clocks, the settings field-table format; ``resources``: where the data
-   folders are; both import nothing of the project;
+0. ``core``: clocks, the settings field-table format, shared types, output-path checks;
+   ``resources``: where the data folders are; both import nothing of the project;
 1. ``learning``, ``control``, ``tasks``, ``arms``: the domain; each imports only ``core``;
 2. ``inputs``, ``emulators``: users and devices, built on the domain;
 3. ``session``: the one step, checkpoints, the recording format;
 4. ``experiment``: headless runs, replay and export;
-   ``sweep``: many experiments over a grid of settings (beside ``live``: neither imports the other);
+5. ``sweep``: many experiments over a grid of settings, beside ``live`` (neither imports the other);
 5. ``live``: the real-time loop, API, dashboard, serve;
 6. ``cli`` and ``__main__``.
 
@@ -101,3 +101,10 @@ def test_the_checker_sees_a_violation(tmp_path: Path) -> None:
     assert {"session", "arms", "control", "live"} <= live_loop
     dash = {dst for _, dst in _imports(APP / "live" / "dashboard" / "_dashboard.py")}
     assert "live" in dash  # from ._controls import ... resolves to app.live.dashboard
+
+
+@pytest.mark.parametrize(("a", "b"), [("sweep", "live"), ("live", "sweep")])
+def test_sweep_and_live_import_nothing_of_each_other(a: str, b: str) -> None:
+    bad = [f"{p.relative_to(APP)} line {line}" for p in MODULES if _package(p) == a
+           for line, dst in _imports(p) if dst == b]
+    assert not bad, f"app.{a} imports app.{b}: {bad}"

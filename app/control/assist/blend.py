@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.control.assist.base import AssistInputs, AssistOutput, Strategy
+from app.control.assist.base import AssistInputs, AssistOutput, Strategy, idle_output
 from app.control.assist.confidence import ConfidenceParams
 from app.control.assist.confidence_terms import error_term, familiarity_term, spread_term, with_threshold
 from app.control.assist.multiscale import MultiscaleParams, blend_horizons
@@ -31,10 +31,8 @@ class BlendParams(MultiscaleParams, ConfidenceParams):
 
 def blend_step(inp: AssistInputs, p: BlendParams) -> AssistOutput:
     sig = inp.signals
-    n = inp.angles_rad.shape[0]
     if sig is None:
-        z = np.zeros(n)
-        return AssistOutput(z, z.copy(), z.copy(), z.copy(), inp.angles_rad.copy())
+        return idle_output(inp.angles_rad)
     v, w, h_used, target = blend_horizons(inp, p)
     per_h = spread_term(sig.return_sd_rad, p.sd_scale_rad) * error_term(sig.recent_error_rad, p.error_scale_rad)
     c = with_threshold(familiarity_term(sig.visit_count, p.visit_scale) * (w * per_h).sum(axis=1), p.threshold)

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.control.assist.base import AssistInputs, AssistOutput, AssistParams, Strategy, param
+from app.control.assist.base import AssistInputs, AssistOutput, AssistParams, Strategy, idle_output, param
 
 __all__ = ["MultiscaleParams", "MULTISCALE", "blend_horizons"]
 
@@ -93,8 +93,7 @@ def blend_horizons(inp: AssistInputs, p: MultiscaleParams) -> tuple[np.ndarray, 
 def multiscale_step(inp: AssistInputs, p: MultiscaleParams) -> AssistOutput:
     n = inp.angles_rad.shape[0]
     if inp.signals is None:  # no bank: nothing to follow
-        z = np.zeros(n)
-        return AssistOutput(z, z.copy(), z.copy(), z.copy(), inp.angles_rad.copy())
+        return idle_output(inp.angles_rad)
     v, _, h_used, target = blend_horizons(inp, p)
     ones = np.ones(n)
     return AssistOutput(v, ones, ones, h_used, target)
