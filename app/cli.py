@@ -6,9 +6,16 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
+
+if TYPE_CHECKING:
+    from app.experiment.runner import ExperimentConfig
 
 __all__ = ["main"]
+
+ARM_PROFILE_NAMES = ("ideal", "mx")
+"""The keys of :data:`app.experiment.runner.ARM_PROFILES` (kept here so building the
+parser imports nothing heavy; a test checks they agree)."""
 
 
 def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -29,6 +36,12 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore
     p.add_argument("--gamma", type=float, default=0.95, help="GVF discount (default 0.95 = 20 steps ahead)")
     p.add_argument("--rate-hz", type=float, default=30.0)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--arm-profile", choices=sorted(ARM_PROFILE_NAMES), default="ideal",
+                   help="simulated arm: ideal (exact readings, no latency) or mx (one-tick reading noise, "
+                   "40 ms latency, as MX servos); scoring is on the true angles either way")
+    from app.inputs.user.options import add_user_arguments
+
+    add_user_arguments(p)
 
 
 def _serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -95,7 +108,8 @@ def _print_table(summary: dict) -> None:  # type: ignore[type-arg]
         return "-" if x is None else f"{x:.{nd}f}"
 
     print(f"task {summary['task']}  seed {summary['seed']}  k {summary['k']}  steps {summary['steps']}"
-          f"  ({summary['steps'] / summary['rate_hz']:.0f} s simulated)")
+          f"  ({summary['steps'] / summary['rate_hz']:.0f} s simulated)  user {summary['user']['profile']}"
+          f"  arm {summary['arm_profile']}")
     print(f"{'phase':<8}{'circuits':>9} | {'toggles avg':>11}{'stdev':>7}{'min':>5} | "
           f"{'time avg':>9}{'stdev':>7}{'fastest':>9} | {'contacts':>8}")
     for name, ph in summary["phases"].items():
@@ -115,10 +129,14 @@ def _run_experiment(args: argparse.Namespace) -> int:
     from app.experiment.outputs import prediction_accuracy, step_columns, write_outputs
     from app.experiment.runner import ExperimentConfig, run_experiment, summarize
 
+    from app.inputs.user.options import user_spec_from_args
+
     try:
+        spec = user_spec_from_args(args)
         cfg = ExperimentConfig(
             task=args.task, train_circuits=args.train_circuits, dpcc_circuits=args.dpcc_circuits,
             seed=args.seed, k=args.k, gamma=args.gamma, rate_hz=args.rate_hz,
+            user=spec.config, user_profile=spec.profile, arm_profile=args.arm_profile,
         )
         from app.control.settings import ControlSettings
         from app.learning.settings import LearnerSettings
@@ -132,6 +150,8 @@ def _run_experiment(args: argparse.Namespace) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
 
+    if spec.users > 1:
+        return _run_population(args, cfg, spec.users)
     total = cfg.train_circuits + cfg.dpcc_circuits
     bar = None
     if sys.stderr.isatty():
@@ -160,6 +180,52 @@ def _run_experiment(args: argparse.Namespace) -> int:
         print(f"wrote {args.out}/: steps.csv circuits.csv summary.json"
               + ("" if args.no_figures else " fig3b_ideal_outcomes.png fig3c_dpcc_vs_training.png fig4_angles.png circuits.png"))
     return 0 if result.completed else 1
+
+
+def _run_population(args: argparse.Namespace, cfg: ExperimentConfig, n_users: int) -> int:
+    """``--users N``: the protocol once per drawn user; mean and spread over users."""
+    from app.experiment.population import run_population, summarize_population
+
+    def progress(i: int, res: object) -> None:
+        if sys.stderr.isatty():
+            print(f"user {i + 1}/{n_users} done", file=sys.stderr)
+
+    pop = summarize_population(run_population(cfg, n_users, progress=progress))
+    pop.update({"task": str(cfg.task), "seed": cfg.seed, "user_profile": cfg.user_profile,
+                "arm_profile": cfg.arm_profile})
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(pop, indent=1)
+    (args.out / "population.json").write_text(text)
+    if args.json:
+        sys.stdout.write(text)
+    else:
+        _print_population(pop)
+        print(f"wrote {args.out}/population.json")
+    return 0 if pop["completed"] == pop["users"] else 1
+
+
+def _print_population(pop: dict) -> None:  # type: ignore[type-arg]
+    def f(x: float | None, nd: int = 2) -> str:
+        return "-" if x is None else f"{x:.{nd}f}"
+
+    print(f"task {pop['task']}  {pop['users']} users around profile {pop['user_profile']!r}  "
+          f"arm {pop['arm_profile']}  seeds {pop['seed']}..{pop['seed'] + pop['users'] - 1}")
+    print("per-user means per circuit, then over users: mean +- sd [min, max]")
+    for name, ph in pop["phases"].items():
+        if not ph["users"]:
+            continue
+        parts = []
+        for m, nd in (("toggles", 2), ("time_s", 1), ("contacts", 2)):
+            d = ph[m]
+            parts.append(f"{m} {f(d['mean'], nd)} +- {f(d['sd'], nd)} [{f(d['min'], nd)}, {f(d['max'], nd)}]")
+        print(f"{name.upper():<5} " + " | ".join(parts))
+    ch = pop["dpcc_vs_tpc"]
+    if ch["toggles"]["users"]:
+        print("DPCC vs TPC per user: " + ", ".join(
+            f"{m} {ch[m]['mean']:+.1%} +- {ch[m]['sd']:.1%} (improved {ch[m]['improved']}/{ch[m]['users']})"
+            for m in ("toggles", "time_s")))
+    if pop["completed"] != pop["users"]:
+        print(f"WARNING: {pop['users'] - pop['completed']} users' runs stopped early: a circuit exceeded the time limit")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

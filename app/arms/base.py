@@ -38,6 +38,11 @@ class ArmReading(NamedTuple):
     """When the sample was taken (backend clock)."""
     extra: dict[str, np.ndarray] | None = None
     """Backend-specific channels (load, temperature, ...)."""
+    true_angles_rad: np.ndarray | None = None
+    """Where the joints really were when the sample was taken, for backends that know
+    it (the simulator: the angles before sensor noise); None for real arms. Task
+    scoring uses it (what the arm did, not what the sensor said); the controller
+    never sees it. See :mod:`app.session.scoring`."""
 
 
 class ArmBackend(ABC):

@@ -5,7 +5,8 @@ with the velocity capped at the joint's speed cap and the angle held inside the
 joint limits (a joint driven into a limit stops there). Options, all seeded:
 
 * ``latency_s``: a command takes effect this long after it is sent;
-* ``noise_std_rad``: Gaussian noise added to every angle reading;
+* ``noise_std_rad``: Gaussian noise added to every angle reading (the reading's
+  ``true_angles_rad`` holds the angles without it: task scoring uses those);
 * ``watchdog_s``: stop by itself when no command arrived for this long (the
   servos' bus watchdog; the live loop turns it on);
 * ``tracking_tolerance_rad``: let the session check that the arm follows its
@@ -152,7 +153,9 @@ class SimulatedArm(ArmBackend):
                 q[0] = np.nan
             if "out_of_range" in self.faults:
                 q[0] = self.hi[0] + 0.2
-        return ArmReading(angles_rad=q.copy(), velocity_rad_s=self.velocity_rad_s.copy(), time_s=self._t)
+        true_q = self.angles_rad.copy()
+        return ArmReading(q.copy() if q is not self.angles_rad else true_q, self.velocity_rad_s.copy(), self._t,
+                          None, true_q)
 
     def send(self, velocity_rad_s: np.ndarray) -> np.ndarray:
         if not self.connected or "disconnect" in self.faults:

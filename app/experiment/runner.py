@@ -23,10 +23,31 @@ from app.session.clock import SimClock
 from app.session.session import Session, SessionEvent, StepRecord
 from app.tasks import CircuitResult, Task, load_task
 
-__all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment", "summarize", "PAPER_K"]
+__all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment", "summarize", "PAPER_K", "ARM_PROFILES",
+           "ArmProfile"]
 
 PAPER_K = {"maze": 0.1, "waypoints": 0.025}
 """The paper's DPCC gain per task kind (maze: 0.1; waypoints: 0.5 / 20 = 0.025)."""
+
+
+@dataclass(frozen=True)
+class ArmProfile:
+    """How the simulated arm's sensing and actuation differ from the ideal."""
+
+    sensor_noise_rad: float
+    """Gaussian noise on every angle reading (sd)."""
+    latency_s: float
+    """Delay from a command being sent to it taking effect."""
+
+
+ARM_PROFILES: dict[str, ArmProfile] = {
+    "ideal": ArmProfile(0.0, 0.0),
+    "mx": ArmProfile(0.0015, 0.04),
+}
+"""``ideal``: exact readings, commands act at once. ``mx``: what Dynamixel MX servos
+show, one encoder tick of reading noise (2 pi / 4096 = 0.0015 rad) and 40 ms from
+command to motion (a bus round trip plus the servo's own control loop, in the
+30-50 ms range seen on such arms). Scoring is on the true angles either way."""
 
 
 @dataclass(frozen=True)
@@ -44,10 +65,19 @@ class ExperimentConfig:
     max_circuit_s: float = 240.0
     """A circuit taking longer than this ends the run (reported, not hidden)."""
     user: UserModelConfig = field(default_factory=UserModelConfig)
-    sensor_noise_rad: float = 0.0
-    latency_s: float = 0.0
+    """The simulated user's parameters (its seed is replaced by ``seed``)."""
+    user_profile: str = "default"
+    """The name of the profile ``user`` came from (reported with the results)."""
+    arm_profile: str = "ideal"
+    """A name in :data:`ARM_PROFILES`: the simulated arm's noise and latency."""
+    sensor_noise_rad: float | None = None
+    """Overrides the arm profile's reading noise (None: the profile's)."""
+    latency_s: float | None = None
+    """Overrides the arm profile's command latency (None: the profile's)."""
 
     def __post_init__(self) -> None:
+        if self.arm_profile not in ARM_PROFILES:
+            raise ValueError(f"unknown arm profile {self.arm_profile!r}; known: {sorted(ARM_PROFILES)}")
         if self.train_circuits < 0 or self.dpcc_circuits < 0:
             raise ValueError("circuit counts must be >= 0")
         if self.train_circuits + self.dpcc_circuits == 0:
@@ -82,9 +112,11 @@ def run_experiment(
     q0 = np.zeros(arm_cfg.n_joints)
     used = [arm_cfg.index(j) for j in task.joints]
     q0[used] = task.start_rad
+    prof = ARM_PROFILES[cfg.arm_profile]
     backend = SimulatedArm(
-        arm_cfg, clock=clock, initial_rad=q0, noise_std_rad=cfg.sensor_noise_rad,
-        latency_s=cfg.latency_s, seed=cfg.seed + 1,
+        arm_cfg, clock=clock, initial_rad=q0,
+        noise_std_rad=prof.sensor_noise_rad if cfg.sensor_noise_rad is None else cfg.sensor_noise_rad,
+        latency_s=prof.latency_s if cfg.latency_s is None else cfg.latency_s, seed=cfg.seed + 1,
     )
     backend.connect()
     k = cfg.k if cfg.k is not None else PAPER_K.get(task.kind, 0.1)
@@ -104,7 +136,10 @@ def run_experiment(
     append = records.append
     while done < total:
         attended = session.state.attended
-        inp = user.act(clock.now(), session.angles, attended)
+        # The person looks at the arm itself, not at its sensor: the angles the task
+        # was scored on (the truth on the simulator).
+        seen = session.scoring.last
+        inp = user.act(clock.now(), session.angles if seen is None else seen, attended)
         append(session.step(inp))
         clock.advance(dt)
         n = len(task.circuits)
@@ -140,6 +175,9 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
         "k": result.control.k,
         "gamma": list(result.learner.gamma),
         "completed": result.completed,
+        "user": {"profile": result.config.user_profile, "params": replace(result.config.user,
+                                                                          seed=result.config.seed).to_dict()},
+        "arm_profile": result.config.arm_profile,
         "phases": phases,
         "circuits": [
             {"phase": c.phase, "index": c.index, "toggles": c.toggles, "time_s": round(c.time_s, 4),

@@ -7,7 +7,8 @@ the task and the backend, and advances them together in :meth:`Session.step`:
 2. features ``phi_t`` of the controlled joints; learn the transition
    ``phi_{t-1} -> phi_t`` with cumulant ``(1 - gamma) theta_t`` and predict
    ``P_t = w^T phi_t`` (True Online TD(lambda), eqs. 2-4);
-3. advance the task (waypoints held, barriers touched, walls hit, circuits);
+3. advance the task (waypoints held, barriers touched, walls hit, circuits),
+   judged on the arm's true angles where the backend knows them (``scoring``);
 4. TPC/DPCC (Eq. 1) turn the user input and predictions into velocities;
 5. the safety filter clamps them; the backend gets only that; the record holds
    what was actually sent.
@@ -32,6 +33,7 @@ from app.learning.features import FeatureConfig, FeatureVector
 from app.learning.gvf import TrueOnlineTD
 from app.learning.settings import LearnerSettings
 from app.session.clock import Clock
+from app.session.scoring import ScoringAngles
 from app.tasks import Task, TaskEvent
 
 __all__ = ["Session", "StepRecord", "SessionEvent"]
@@ -134,6 +136,8 @@ class Session:
         """Backends that know how closely they follow commands (the simulator) let the
         session check it: a reading further than this from the commanded motion is a fault."""
         self._track_prev: tuple[np.ndarray, float, np.ndarray, np.ndarray, float] | None = None
+        self.scoring = ScoringAngles(self._used_ix)
+        """The task is scored on the arm's true angles (or the filtered reading)."""
         self._zeros = np.zeros(len(self.joints))
         self._zeros.flags.writeable = False
         self._zeros_all = np.zeros(n_all)
@@ -232,7 +236,7 @@ class Session:
 
         task = self.task
         task.phase = self.control.mode
-        events = task.update(t, q)
+        events = task.update(t, self.scoring(reading, q))
         if events:
             for ev in events:
                 self._task_event(ev, i)

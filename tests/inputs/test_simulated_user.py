@@ -10,6 +10,7 @@ from app.arms.sim import SimulatedArm
 from app.control.controller import UserInput
 from app.control.settings import ControlSettings
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
+from app.inputs.user.planners import MazePlanner
 from app.session.clock import SimClock
 from app.session.session import Session
 from app.tasks import load_task
@@ -110,15 +111,15 @@ def test_remembered_maze_plan_equals_a_fresh_one() -> None:
     session = Session(arm, task, clock, control=ControlSettings(mode="tpc", rate_hz=RATE))
     user = SimulatedUser(task, RATE, UserModelConfig(seed=3))
     fresh = SimulatedUser(task, RATE, UserModelConfig(seed=3))
-    fresh._plan = fresh._plan_maze_now
+    fresh.planner.plan = fresh.planner.plan_now  # type: ignore[method-assign]
     reused = 0
     for _ in range(3000):
         attended = session.state.attended
-        key_before = user._memo_key
+        key_before = user.planner.memo_key
         inp = user.act(clock.now(), session.angles, attended)
         assert fresh.act(clock.now(), session.angles, attended) == inp
-        assert (fresh._joint, fresh._target, fresh._hold) == (user._joint, user._target, user._hold)
-        reused += key_before is not None and user._memo_key is key_before
+        assert fresh.plan == user.plan
+        reused += key_before is not None and user.planner.memo_key is key_before
         session.step(inp)
         clock.advance(1 / RATE)
     assert task.circuits  # the run got through a circuit (holds at both barriers)
@@ -126,24 +127,27 @@ def test_remembered_maze_plan_equals_a_fresh_one() -> None:
 
 
 def test_remembered_maze_plan_tracks_every_input() -> None:
-    # Repeated observations with the attended joint, the target barrier and the
-    # wall history changing in between: the remembered plan is used only when all
-    # of them match, so the planner always agrees with one that plans afresh.
+    # Repeated observations with the attended joint, the target barrier, the wall
+    # margin and the wall history changing in between: the remembered plan is used
+    # only when all of them match, so the planner always agrees with one that plans
+    # afresh.
     task = load_task("maze")
-    user = SimulatedUser(task, RATE, UserModelConfig(seed=0))
-    fresh = SimulatedUser(task, RATE, UserModelConfig(seed=0))
+    user = SimulatedUser(task, RATE, UserModelConfig(seed=0)).planner
+    fresh = SimulatedUser(task, RATE, UserModelConfig(seed=0)).planner
+    assert isinstance(user, MazePlanner) and isinstance(fresh, MazePlanner)
     rng = np.random.default_rng(2)
     line = task.centerline.points
     # Points on, near and beyond the walls of every segment.
-    pts = [a + t * (b - a) + off for a, b in zip(line[:-1], line[1:]) for t in (0.2, 0.7)
+    pts = [a + t * (b - a) + off for a, b in zip(line[:-1], line[1:], strict=True) for t in (0.2, 0.7)
            for off in (np.zeros(2), np.array([0.0, 0.03]), np.array([0.0, -0.045]), np.array([0.04, 0.0]))]
     for _ in range(400):
         seen = pts[rng.integers(len(pts))]
         attended = int(rng.integers(2))
+        margin = float(rng.choice([0.005, 0.012]))
         if rng.random() < 0.2:
             task.target = "turn" if task.target == "start" else "start"
         for _rep in range(int(rng.integers(1, 3))):
-            user._plan_maze(0.0, seen, attended)
-            fresh._plan_maze_now(0.0, seen, attended)
-            assert (user._joint, user._target, user._hold, user._last_wall_d) == (
-                fresh._joint, fresh._target, fresh._hold, fresh._last_wall_d)
+            a = user.plan(seen, attended, margin)
+            b = fresh.plan_now(seen, attended, margin)
+            assert a == b
+            assert (user.last_wall_d, user.banned_ray) == (fresh.last_wall_d, fresh.banned_ray)
