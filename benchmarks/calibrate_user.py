@@ -1,6 +1,7 @@
 """Calibration of the simulated user against the TPC row of the paper's Table I.
 
-    python benchmarks/calibrate_user.py [--seeds 0-4] [--sens-seeds 0] [--parts calib,delay,profiles,mx,sens]
+    python benchmarks/calibrate_user.py [--seeds 0-4] [--sweep-seeds 0-2] [--sens-seeds 0]
+                                        [--parts calib,delay,profiles,mx,sens]
 
 Only the TPC phase (the user alone, the paper's 30 training circuits on the
 maze) is run: the user is calibrated against the unassisted phase and facts
@@ -83,7 +84,8 @@ def parse_seeds(text: str) -> list[int]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", default="0-4", help="seeds of the calibration, delay, profile and mx parts")
+    ap.add_argument("--seeds", default="0-4", help="seeds of the calibration and mx parts")
+    ap.add_argument("--sweep-seeds", default="0-2", help="seeds of the delay and profile parts")
     ap.add_argument("--sens-seeds", default="0", help="seeds of the sensitivity part")
     ap.add_argument("--circuits", type=int, default=30, help="TPC circuits per session (the paper: 30)")
     ap.add_argument("--parts", default="calib,delay,profiles,mx,sens")
@@ -93,6 +95,7 @@ def main() -> None:
     from app.inputs.user import UserModelConfig, available_profiles, param_ranges
 
     seeds = parse_seeds(args.seeds)
+    sweep = parse_seeds(args.sweep_seeds)
     sens_seeds = parse_seeds(args.sens_seeds)
     parts = args.parts.split(",")
     n = args.circuits
@@ -101,10 +104,10 @@ def main() -> None:
         groups[("calib",)] = [("default", {}, s, "ideal", n) for s in seeds]
     if "delay" in parts:
         for d in DELAYS:
-            groups[("delay", str(d))] = [("default", {"reaction_delay_s": d}, s, "ideal", n) for s in seeds]
+            groups[("delay", str(d))] = [("default", {"reaction_delay_s": d}, s, "ideal", n) for s in sweep]
     if "profiles" in parts:
         for p in available_profiles():
-            groups[("profile", p)] = [(p, {}, s, "ideal", n) for s in seeds]
+            groups[("profile", p)] = [(p, {}, s, "ideal", n) for s in sweep]
     if "mx" in parts:
         groups[("mx",)] = [("default", {}, s, "mx", n) for s in seeds]
     if "sens" in parts:
@@ -136,7 +139,7 @@ def main() -> None:
               f"{PAPER_TPC['time_sd']} | - | 21.9 | - | - |")
         print("| ratio | " + " | ".join(f"{s[k] / v:.2f}" for k, v in PAPER_TPC.items()) + " | | | | |\n")
     if "delay" in parts:
-        print(f"## reaction_delay_s (seeds {seeds})\n")
+        print(f"## reaction_delay_s (seeds {sweep})\n")
         print("| reaction_delay_s " + head)
         print("|---" * 9 + "|")
         for d in DELAYS:
@@ -145,7 +148,7 @@ def main() -> None:
         print(f"\n0.15 -> 0.45 s: toggles x{hi_d['toggles'] / lo_d['toggles']:.2f}, "
               f"time x{hi_d['time'] / lo_d['time']:.2f}\n")
     if "profiles" in parts:
-        print(f"## profiles (seeds {seeds})\n")
+        print(f"## profiles (seeds {sweep})\n")
         print("| profile " + head)
         print("|---" * 9 + "|")
         for p in available_profiles():

@@ -16,7 +16,11 @@ to, or hold.
   line to it is clear, home in on it like a waypoint. Touching a wall, or about
   to: getting back inside comes first, and the move that led there is not taken
   again with the same joint until the user has switched joints (without this
-  rule a noisy user can shuttle between a wall and the move towards it).
+  rule a noisy user can shuttle between a wall and the move towards it). A user
+  who has made no headway along the corridor for ``_STALL_PLANS`` plans (about
+  6 s) heads for the centreline a little ahead instead, one joint at a time,
+  until they are moving on again: a person does not repeat a move that is not
+  working.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ __all__ = ["Plan", "WaypointPlanner", "MazePlanner"]
 _RAYS = np.arange(4)
 _RAY_JOINT = np.array([0, 0, 1, 1])
 _RAY_SIGN = np.array([1.0, -1.0, 1.0, -1.0])
+_STALL_PLANS = 60
+_HEADWAY_RAD = 0.005
 
 
 class Plan(NamedTuple):
@@ -92,19 +98,34 @@ class MazePlanner:
         self.last_wall_d: float | None = None
         self.banned_ray = -1
         """The ray back towards the wall just left (-1: none); see the module docstring."""
+        self.best_progress = -np.inf
+        """The furthest the user has come along the corridor on this leg (rad of arc)."""
+        self.stalled = 0
+        """Plans since ``best_progress`` last grew by ``_HEADWAY_RAD``."""
         self.memo_key: tuple[object, ...] | None = None
         self._memo: tuple[Plan, object, float | None, int] = (Plan(0, 0.0, True), None, None, -1)
 
     def plan(self, seen: np.ndarray, attended: int, margin_rad: float) -> Plan:
         v = self.view
-        key = (seen.tobytes(), attended, margin_rad, v.leg_key, self.leg_key, self.last_wall_d, self.banned_ray)
+        key = (seen.tobytes(), attended, margin_rad, v.leg_key, self.leg_key, self.last_wall_d, self.banned_ray,
+               self.stalled >= _STALL_PLANS)
         if key == self.memo_key:
             plan, self.leg_key, self.last_wall_d, self.banned_ray = self._memo
+            self.stalled += 1
             return plan
         plan = self.plan_now(seen, attended, margin_rad)
         self.memo_key = key
         self._memo = (plan, self.leg_key, self.last_wall_d, self.banned_ray)
         return plan
+
+    def _l_path_clear(self, seen: np.ndarray, goal: np.ndarray, first: int, band: float) -> bool:
+        """Whether moving joint ``first`` to the goal's angle, then the other, stays
+        within ``band`` of the centreline."""
+        corner = seen.copy()
+        corner[first] = goal[first]
+        d1, _ = self.field.lookup(seen + self._seg_t * (corner - seen))
+        d2, _ = self.field.lookup(corner + self._seg_t * (goal - corner))
+        return max(float(d1[1:].max()), float(d2.max())) <= band
 
     def plan_now(self, seen: np.ndarray, attended: int, margin_rad: float) -> Plan:
         v = self.view
@@ -124,36 +145,56 @@ class MazePlanner:
         res = field.res
         D, S, L = field.axis_rays(seen, self._ray_n)  # (4, n): +shoulder, -shoulder, +elbow, -elbow
         d0, s0 = float(D[0, 0]), float(S[0, 0])
-        if d0 <= band + 0.5 * margin_rad:
+        if new_leg:
+            self.best_progress, self.stalled = -np.inf, 0
+        if forward * s0 > self.best_progress + _HEADWAY_RAD:
+            self.best_progress, self.stalled = forward * s0, 0
+        else:
+            self.stalled += 1
+        inside = d0 <= band + 0.5 * margin_rad
+        if inside:
+            # Home in on the barrier once a one-joint-at-a-time path to it is clear of
+            # the walls (the attended joint first if that path is clear).
+            for first in (attended, 1 - attended):
+                if self._l_path_clear(seen, goal, first, band):
+                    self.stalled = 0
+                    return home_in(seen, goal, v.barrier_tolerance_rad, [first, 1 - first], attended,
+                                   first != attended, c.aim_fraction)
+        if self.stalled >= _STALL_PLANS:
+            aim_pt = point_at(line, float(np.clip(s0 + forward * 0.05, 0.0, line.length)))
+            return home_in(seen, aim_pt, 0.5 * band, [attended, 1 - attended], attended, False, c.aim_fraction)
+        if inside:
             self.last_wall_d = None
         else:
-            # Touching a wall, or about to: getting back inside comes first. Take the
-            # joint that brings the rod furthest back towards the middle (keeping the
-            # attended one if it does nearly as well) and drive it there.
+            # Touching a wall, or about to: getting back inside comes first, by the
+            # shortest move along a joint axis that gets the rod a margin inside the
+            # band again (the attended joint if it is no more than 1.5x as long; if no
+            # move within 0.12 rad does, the one that gets furthest back towards the
+            # middle) and drive it there.
             near = max(2, int(0.12 / res))
-            i_near = D[:, :near].argmin(axis=1)
-            best = d0 - D[_RAYS, i_near]
-            where = _RAY_SIGN * i_near * res
-            m_best = int(np.argmax(best))
-            m_att = 2 * attended + int(best[2 * attended + 1] > best[2 * attended])
-            # Keep the attended joint only while the rod is not already on the wall
-            # and not drifting further out (then something else is carrying it away).
-            drifting = self.last_wall_d is not None and d0 > self.last_wall_d + 1e-4
-            if d0 <= v.half_width_rad and not drifting and best[m_att] >= 0.7 * best[m_best]:
-                m_best = m_att
+            Dn = D[:, :near]
+            safe = Dn <= max(band - margin_rad, 0.5 * band)
+            reach = np.where(safe.any(axis=1), safe.argmax(axis=1), near)
+            m_att = 2 * attended + int(reach[2 * attended + 1] < reach[2 * attended])
             self.last_wall_d = d0
-            if best[m_best] > 0.0:
+            if reach.min() < near:
+                m_best = int(np.argmin(reach))
+                if reach[m_att] <= 1.5 * reach[m_best]:
+                    m_best = m_att
+                i_to = int(reach[m_best])
+            else:
+                i_near = Dn.argmin(axis=1)
+                best = d0 - D[_RAYS, i_near]
+                m_best = int(np.argmax(best))
+                i_to = int(i_near[m_best])
+            if i_to > 0:
                 j = m_best // 2
                 self.banned_ray = m_best ^ 1
-                return Plan(j, float(seen[j] + where[m_best]))
-        # Home in on the barrier once the straight line to it is clear of the walls.
-        d_line, _ = field.lookup(seen + self._seg_t * (goal - seen))
-        if d_line[1:].max() <= band:
-            return home_in(seen, goal, v.barrier_tolerance_rad, [attended, 1 - attended], attended, False,
-                           c.aim_fraction)
+                return Plan(j, float(seen[j] + _RAY_SIGN[m_best] * i_to * res))
         # Along each ray: the stretch before it first comes within the margin of a wall
-        # (or leaves the grid), and the best advance along the corridor within it.
-        bad = D > max(band, d0 + 1e-9)
+        # (or leaves the grid; moving along a wall is not coming closer to it: one grid
+        # cell of slack), and the best advance along the corridor within it.
+        bad = D > max(band, d0 + res)
         first = bad.argmax(axis=1)
         last = np.where(bad[_RAYS, first], first - 1, L - 1)
         adv = forward * (S - s0)

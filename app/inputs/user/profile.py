@@ -66,7 +66,7 @@ class UserModelConfig:
     """Time to make the toggle gesture (signal 0)."""
     after_toggle_pause_s: float = _p(0.2, 0.0, 3.0, 0.2)
     """Time to hear the feedback and react after a toggle."""
-    hesitation_s: float = _p(0.1, 0.0, 5.0, 0.3)
+    hesitation_s: float = _p(0.05, 0.0, 5.0, 0.3)
     """Mean extra pause before a toggle (exponential; scaled by attention)."""
     toggle_fail_prob: float = _p(0.04, 0.0, 0.5, 0.3)
     """A toggle gesture that does not register (the user hears nothing, tries again)."""
@@ -74,9 +74,9 @@ class UserModelConfig:
     """A toggle gesture that registers twice: toggled past the joint, toggle again."""
     lapse_rate_per_min: float = _p(1.5, 0.0, 30.0, 0.3)
     """Attention lapses while moving (stop, look, resume), per minute of moving."""
-    lapse_mean_s: float = _p(2.5, 0.0, 20.0, 0.3)
+    lapse_mean_s: float = _p(3.5, 0.0, 20.0, 0.3)
     """Mean duration of a lapse (exponential; scaled by attention)."""
-    hold_slip_rate_per_min: float = _p(4.0, 0.0, 30.0, 0.3)
+    hold_slip_rate_per_min: float = _p(3.0, 0.0, 30.0, 0.3)
     """Slips while holding still at a target (an unintended twitch of the attended
     joint, ``slip_signal`` for ``slip_s``; impatience, EMG crosstalk), per minute."""
     slip_signal: float = _p(0.4, 0.0, 1.0)
@@ -91,7 +91,7 @@ class UserModelConfig:
     """Aim within this fraction of a target's tolerance."""
     wall_margin_rad: float = _p(0.005, 0.0, 0.03, 0.2)
     """Maze: keep at least this far from a wall (median over legs)."""
-    wall_margin_sd: float = _p(0.5, 0.0, 1.0)
+    wall_margin_sd: float = _p(0.7, 0.0, 1.0)
     """Maze: leg-to-leg variation of the wall margin (sd of its log)."""
     min_progress_rad: float = _p(0.015, 0.002, 0.1)
     """Maze: switch joints when the attended one advances less than this."""

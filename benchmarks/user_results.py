@@ -1,0 +1,99 @@
+"""DPCC vs TPC (the paper's protocol) for a user profile or a population, per arm profile.
+
+    python benchmarks/user_results.py [--seeds 0-4 | --users 20] [--arm-profiles ideal,mx]
+                                      [--tasks maze,maze_descent,waypoints,waypoints_wide] [--user default]
+
+For every (task, arm profile): the paper's protocol (maze layouts: k = 0.1, 30
+TPC + 53 DPCC circuits; waypoint layouts: k = 0.025, 29 + 50) once per seed with
+the profile's user, or, with ``--users N``, once per user of a population of N
+drawn around the profile (user i: seed ``--seed + i``). Prints a Markdown table:
+the mean over sessions of each phase's per-circuit means, the mean change, its
+spread over sessions (sd) and in how many sessions DPCC did better. Two
+processes at a time (``--workers``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from typing import Any
+
+PROTOCOL = {"maze": (30, 53), "waypoints": (29, 50)}
+
+
+def run_one(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
+    from app.experiment.runner import ExperimentConfig, run_experiment, summarize
+    from app.inputs.user import draw_population, load_user_profile
+    from app.tasks import load_task
+
+    task, arm, profile, seed, n_users = job
+    name, user = load_user_profile(profile)
+    if n_users:  # seed is the user's index in the population drawn from seed 0
+        user = draw_population(user, n_users, 0)[seed]
+    n_train, n_dpcc = PROTOCOL[load_task(task).kind]
+    res = run_experiment(ExperimentConfig(task=task, train_circuits=n_train, dpcc_circuits=n_dpcc,
+                                          seed=user.seed if n_users else seed, user=replace(user),
+                                          user_profile=name, arm_profile=arm))
+    s = summarize(res)
+    s["wall_time_s"] = res.wall_time_s
+    return s
+
+
+def parse_seeds(text: str) -> list[int]:
+    if "-" in text:
+        a, b = text.split("-")
+        return list(range(int(a), int(b) + 1))
+    return [int(x) for x in text.split(",")]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", default="0-4")
+    ap.add_argument("--users", type=int, default=0, help="a population of N users instead of seeds")
+    ap.add_argument("--user", default="default")
+    ap.add_argument("--tasks", default="maze,maze_descent,waypoints,waypoints_wide")
+    ap.add_argument("--arm-profiles", default="ideal,mx")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", help="also write all summaries to this file")
+    args = ap.parse_args()
+    idx = list(range(args.users)) if args.users else parse_seeds(args.seeds)
+    jobs = [(t, a, args.user, i, args.users) for a in args.arm_profiles.split(",") for t in args.tasks.split(",")
+            for i in idx]
+    with ProcessPoolExecutor(args.workers) as ex:
+        results = list(ex.map(run_one, jobs))
+    by: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for (t, a, _, _, _), r in zip(jobs, results, strict=True):
+        by.setdefault((a, t), []).append(r)
+    who = f"{args.users} users around {args.user!r}" if args.users else f"profile {args.user!r}, seeds {idx}"
+    print(f"{who}; mean over sessions of the per-circuit means; change: mean (sd) over sessions\n")
+    print("| arm | layout | TPC toggles | DPCC toggles | change | TPC time s | DPCC time s | change | "
+          "TPC contacts | DPCC contacts | improved (toggles/time) | runs stopped |")
+    print("|---" * 12 + "|")
+    for (a, t), rs in by.items():
+        done = [r for r in rs if r["phases"]["tpc"]["circuits"] and r["phases"]["dpcc"]["circuits"]]
+
+        def m(ph: str, k: str) -> float:
+            return statistics.fmean(r["phases"][ph][k]["mean"] for r in done)
+
+        def ch(k: str) -> tuple[float, float, int]:
+            rel = [r["phases"]["dpcc"][k]["mean"] / r["phases"]["tpc"][k]["mean"] - 1 for r in done]
+            return statistics.fmean(rel), statistics.stdev(rel) if len(rel) > 1 else 0.0, sum(x < 0 for x in rel)
+
+        ct, st, nt = ch("toggles")
+        cm, sm, nm = ch("time_s")
+        print(f"| {a} | {t} | {m('tpc', 'toggles'):.1f} | {m('dpcc', 'toggles'):.1f} | {ct:+.0%} ({st:.0%}) | "
+              f"{m('tpc', 'time_s'):.1f} | {m('dpcc', 'time_s'):.1f} | {cm:+.0%} ({sm:.0%}) | "
+              f"{m('tpc', 'contacts'):.2f} | {m('dpcc', 'contacts'):.2f} | {nt}/{len(done)}, {nm}/{len(done)} | "
+              f"{sum(not r['completed'] for r in rs)} |")
+    walls = [r["wall_time_s"] for r in results]
+    print(f"\nwall time per run: median {statistics.median(walls):.1f} s ({args.workers} runs in parallel)")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({f"{a}:{t}:{i}": r for (t, a, _, i, _), r in zip(jobs, results, strict=True)}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
