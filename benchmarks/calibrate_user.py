@@ -26,9 +26,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from dataclasses import fields
 from typing import Any
+
+# The checkout this script lives in, not whichever ``app`` is installed.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 PAPER_TPC = {"toggles": 15.1, "toggles_sd": 3.85, "time": 32.3, "time_sd": 8.13}
 DELAYS = (0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5)

@@ -17,9 +17,14 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from dataclasses import replace
 from typing import Any
+
+# The checkout this script lives in, not whichever ``app`` is installed.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 PROTOCOL = {"maze": (30, 53), "waypoints": (29, 50)}
 
