@@ -225,7 +225,8 @@ def _print_population(pop: dict) -> None:  # type: ignore[type-arg]
             f"{m} {ch[m]['mean']:+.1%} +- {ch[m]['sd']:.1%} (improved {ch[m]['improved']}/{ch[m]['users']})"
             for m in ("toggles", "time_s")))
     if pop["completed"] != pop["users"]:
-        print(f"WARNING: {pop['users'] - pop['completed']} users' runs stopped early: a circuit exceeded the time limit")
+        print(f"WARNING: {pop['users'] - pop['completed']} users' runs stopped early: "
+              "a circuit exceeded the time limit")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

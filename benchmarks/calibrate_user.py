@@ -28,8 +28,8 @@ import argparse
 import statistics
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 from dataclasses import fields
+from pathlib import Path
 from typing import Any
 
 # The checkout this script lives in, not whichever ``app`` is installed.

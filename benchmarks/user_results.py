@@ -19,8 +19,8 @@ import json
 import statistics
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 # The checkout this script lives in, not whichever ``app`` is installed.
@@ -45,6 +45,16 @@ def run_one(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
     s = summarize(res)
     s["wall_time_s"] = res.wall_time_s
     return s
+
+
+def _mean(rs: list[dict[str, Any]], ph: str, k: str) -> float:
+    return statistics.fmean(r["phases"][ph][k]["mean"] for r in rs)
+
+
+def _change(rs: list[dict[str, Any]], k: str) -> tuple[float, float, int]:
+    """Mean and sd over sessions of the relative DPCC-vs-TPC change, and how many improved."""
+    rel = [r["phases"]["dpcc"][k]["mean"] / r["phases"]["tpc"][k]["mean"] - 1 for r in rs]
+    return statistics.fmean(rel), statistics.stdev(rel) if len(rel) > 1 else 0.0, sum(x < 0 for x in rel)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -80,18 +90,12 @@ def main() -> None:
     for (a, t), rs in by.items():
         done = [r for r in rs if r["phases"]["tpc"]["circuits"] and r["phases"]["dpcc"]["circuits"]]
 
-        def m(ph: str, k: str) -> float:
-            return statistics.fmean(r["phases"][ph][k]["mean"] for r in done)
-
-        def ch(k: str) -> tuple[float, float, int]:
-            rel = [r["phases"]["dpcc"][k]["mean"] / r["phases"]["tpc"][k]["mean"] - 1 for r in done]
-            return statistics.fmean(rel), statistics.stdev(rel) if len(rel) > 1 else 0.0, sum(x < 0 for x in rel)
-
-        ct, st, nt = ch("toggles")
-        cm, sm, nm = ch("time_s")
-        print(f"| {a} | {t} | {m('tpc', 'toggles'):.1f} | {m('dpcc', 'toggles'):.1f} | {ct:+.0%} ({st:.0%}) | "
-              f"{m('tpc', 'time_s'):.1f} | {m('dpcc', 'time_s'):.1f} | {cm:+.0%} ({sm:.0%}) | "
-              f"{m('tpc', 'contacts'):.2f} | {m('dpcc', 'contacts'):.2f} | {nt}/{len(done)}, {nm}/{len(done)} | "
+        ct, st, nt = _change(done, "toggles")
+        cm, sm, nm = _change(done, "time_s")
+        print(f"| {a} | {t} | {_mean(done, 'tpc', 'toggles'):.1f} | {_mean(done, 'dpcc', 'toggles'):.1f} | "
+              f"{ct:+.0%} ({st:.0%}) | {_mean(done, 'tpc', 'time_s'):.1f} | {_mean(done, 'dpcc', 'time_s'):.1f} | "
+              f"{cm:+.0%} ({sm:.0%}) | {_mean(done, 'tpc', 'contacts'):.2f} | {_mean(done, 'dpcc', 'contacts'):.2f} | "
+              f"{nt}/{len(done)}, {nm}/{len(done)} | "
               f"{sum(not r['completed'] for r in rs)} |")
     walls = [r["wall_time_s"] for r in results]
     print(f"\nwall time per run: median {statistics.median(walls):.1f} s ({args.workers} runs in parallel)")

@@ -57,7 +57,8 @@ _TOGGLE = UserInput(0.0, True)
 class SimulatedUser:
     """Produces a :class:`UserInput` per step for a task (see module docstring)."""
 
-    def __init__(self, task: Task | TaskView, rate_hz: float, config: UserModelConfig = UserModelConfig()) -> None:
+    def __init__(self, task: Task | TaskView, rate_hz: float, config: UserModelConfig | None = None) -> None:
+        config = UserModelConfig() if config is None else config
         self.view = view_of(task)
         self.cfg = c = config
         self.dt_s = 1.0 / rate_hz

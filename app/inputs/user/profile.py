@@ -146,7 +146,7 @@ def apply_user_params(cfg: UserModelConfig, params: dict[str, Any], *, where: st
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ValueError(f"user parameter {k}{where} must be a number, got {v!r}")
         values[k] = float(v)
-    return replace(cfg, **values)
+    return replace(cfg, **values)  # type: ignore[arg-type]  # (seed is an int; values are floats)
 
 
 def load_user_profile(name_or_path: str | Path) -> tuple[str, UserModelConfig]:
