@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from app.experiment.runner import ExperimentConfig
 
 from app.core.paths import check_output_dir, check_output_file
 
 __all__ = ["main"]
+
+ARM_PROFILE_NAMES = ("ideal", "mx")
+"""The keys of :data:`app.experiment.runner.ARM_PROFILES` (kept here so building the
+parser imports nothing heavy; a test checks they agree)."""
 
 # Each option that sets a setting takes its type, choices and the range in its help from
 # the setting's field table (app.core.fields); the value is then checked by the settings
@@ -42,6 +51,12 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--assist-param", action="append", default=[], metavar="NAME=VALUE",
                    help="a parameter of the assistance (repeatable; ranges in --list-assists)")
     p.add_argument("--list-assists", action="store_true", help="list the assistance strategies and exit")
+    p.add_argument("--arm-profile", choices=sorted(ARM_PROFILE_NAMES), default="ideal",
+                   help="simulated arm: ideal (exact readings, no latency) or mx (one-tick reading noise, "
+                   "40 ms latency, as MX servos); scoring is on the true angles either way")
+    from app.inputs.user.options import add_user_arguments
+
+    add_user_arguments(p)
 
 
 def _compare_parser(sub: argparse._SubParsersAction) -> None:
@@ -224,8 +239,8 @@ def _print_table(summary: dict) -> None:
         return "-" if x is None else f"{x:.{nd}f}"
 
     print(f"task {summary['task']}  seed {summary['seed']}  k {summary['k']}  assist {summary['assist']['name']}"
-          f"  steps {summary['steps']}"
-          f"  ({summary['steps'] / summary['rate_hz']:.0f} s simulated)")
+          f"  steps {summary['steps']}  ({summary['steps'] / summary['rate_hz']:.0f} s simulated)"
+          f"  user {summary['user']['profile']}  arm {summary['arm_profile']}")
     print(f"{'phase':<8}{'circuits':>9} | {'toggles avg':>11}{'stdev':>7}{'min':>5} | "
           f"{'time avg':>9}{'stdev':>7}{'fastest':>9} | {'contacts':>8}")
     for name, ph in summary["phases"].items():
@@ -249,11 +264,15 @@ def _run_experiment(args: argparse.Namespace) -> int:
     if args.list_assists:
         print("\n".join(describe_assists()))
         return 0
+    from app.inputs.user.options import user_spec_from_args
+
     try:
+        spec = user_spec_from_args(args)
         cfg = ExperimentConfig(
             task=args.task, train_circuits=args.train_circuits, dpcc_circuits=args.dpcc_circuits,
             seed=args.seed, k=args.k, gamma=args.gamma, rate_hz=args.rate_hz,
             assist=args.assist, assist_params=parse_assignments(args.assist_param),
+            user=spec.config, user_profile=spec.profile, arm_profile=args.arm_profile,
         )
         from app.control.settings import ControlSettings
         from app.learning.settings import LearnerSettings
@@ -270,6 +289,8 @@ def _run_experiment(args: argparse.Namespace) -> int:
     if problem:  # before minutes of simulation, not after
         return _refuse(problem)
 
+    if spec.users > 1:
+        return _run_population(args, cfg, spec.users)
     total = cfg.train_circuits + cfg.dpcc_circuits
     bar = None
     if sys.stderr.isatty():
@@ -298,6 +319,53 @@ def _run_experiment(args: argparse.Namespace) -> int:
         print(f"wrote {args.out}/: steps.csv circuits.csv summary.json"
               + ("" if args.no_figures else " fig3b_ideal_outcomes.png fig3c_dpcc_vs_training.png fig4_angles.png circuits.png"))
     return 0 if result.completed else 1
+
+
+def _run_population(args: argparse.Namespace, cfg: ExperimentConfig, n_users: int) -> int:
+    """``--users N``: the protocol once per drawn user; mean and spread over users."""
+    from app.experiment.population import run_population, summarize_population
+
+    def progress(i: int, res: object) -> None:
+        if sys.stderr.isatty():
+            print(f"user {i + 1}/{n_users} done", file=sys.stderr)
+
+    pop = summarize_population(run_population(cfg, n_users, progress=progress))
+    pop.update({"task": str(cfg.task), "seed": cfg.seed, "user_profile": cfg.user_profile,
+                "arm_profile": cfg.arm_profile})
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(pop, indent=1)
+    (args.out / "population.json").write_text(text)
+    if args.json:
+        sys.stdout.write(text)
+    else:
+        _print_population(pop)
+        print(f"wrote {args.out}/population.json")
+    return 0 if pop["completed"] == pop["users"] else 1
+
+
+def _print_population(pop: dict) -> None:
+    def f(x: float | None, nd: int = 2) -> str:
+        return "-" if x is None else f"{x:.{nd}f}"
+
+    print(f"task {pop['task']}  {pop['users']} users around profile {pop['user_profile']!r}  "
+          f"arm {pop['arm_profile']}  seeds {pop['seed']}..{pop['seed'] + pop['users'] - 1}")
+    print("per-user means per circuit, then over users: mean +- sd [min, max]")
+    for name, ph in pop["phases"].items():
+        if not ph["users"]:
+            continue
+        parts = []
+        for m, nd in (("toggles", 2), ("time_s", 1), ("contacts", 2)):
+            d = ph[m]
+            parts.append(f"{m} {f(d['mean'], nd)} +- {f(d['sd'], nd)} [{f(d['min'], nd)}, {f(d['max'], nd)}]")
+        print(f"{name.upper():<5} " + " | ".join(parts))
+    ch = pop["dpcc_vs_tpc"]
+    if ch["toggles"]["users"]:
+        print("DPCC vs TPC per user: " + ", ".join(
+            f"{m} {ch[m]['mean']:+.1%} +- {ch[m]['sd']:.1%} (improved {ch[m]['improved']}/{ch[m]['users']})"
+            for m in ("toggles", "time_s")))
+    if pop["completed"] != pop["users"]:
+        print(f"WARNING: {pop['users'] - pop['completed']} users' runs stopped early: "
+              "a circuit exceeded the time limit")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
