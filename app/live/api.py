@@ -26,7 +26,7 @@ from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, RedirectResponse
+from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from app import resources
@@ -107,6 +107,13 @@ def create_app(
     static = Path(static_dir) if static_dir is not None else DEFAULT_STATIC_DIR
     if static.is_dir():
         api.mount("/static", StaticFiles(directory=static), name="static")
+
+    @api.get("/favicon.ico", include_in_schema=False)
+    async def favicon() -> Response:
+        icon = static / "favicon.svg"
+        if not icon.is_file():
+            return Response(status_code=404)
+        return FileResponse(icon, media_type="image/svg+xml")
 
     @api.get("/", include_in_schema=False)
     async def index() -> RedirectResponse:

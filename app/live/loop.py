@@ -53,6 +53,7 @@ from app.live.input_arbiter import (
     InputSource,
 )
 from app.live.loop_config import LoopConfig
+from app.live.protocol import SessionPlan
 from app.live.publisher import Snapshot, SnapshotPublisher
 from app.live.recorder import Recorder
 from app.live.scheduler import LoopTiming, Scheduler
@@ -114,6 +115,11 @@ class ControlLoop:
         self._last_checkpoint_t = 0.0
         self.recorder: Recorder | None = None
         self._session_count = 0
+        self.plan: SessionPlan | None = None
+        """The clinician's session plan, if one was started (see :mod:`app.live.protocol`)."""
+        self._plan_cache: tuple[SessionPlan | None, dict[str, Any]] = (None, {})
+        self.circuit_settings: list[dict[str, Any]] = []
+        """Per finished circuit of this session: the settings in force when it ended (k, mode, gamma)."""
         self._build_session(task, control, LearnerSettings())
         self._publish(None)
 
@@ -149,13 +155,22 @@ class ControlLoop:
         self._session_count += 1
         self.publisher.new_session(control.rate_hz, len(task.joints))
         self._events_seen = 0
+        self.circuit_settings = []
         if self.recorder is not None:
             self.recorder.close()
             self.recorder = None
         if self.config.record_dir is not None:
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            folder = Path(self.config.record_dir) / f"session-{stamp}-{self._session_count:02d}"
+            folder = self._record_folder(stamp)
             self.recorder = Recorder(folder, task.joints, clock=self.clock)
+
+    def _record_folder(self, stamp: str) -> Path:
+        """``<record_dir>/<participant>/<session>-<time>`` for a plan, else ``session-<time>-NN``."""
+        assert self.config.record_dir is not None
+        plan = self.plan
+        if plan is not None and plan.state == "running":
+            return Path(self.config.record_dir) / plan.participant / f"{plan.session}-{stamp}"
+        return Path(self.config.record_dir) / f"session-{stamp}-{self._session_count:02d}"
 
     # -- commands from other threads --------------------------------------------------
     def submit(self, fn: Callable[[], Any]) -> Future[Any]:
@@ -255,7 +270,7 @@ class ControlLoop:
         if hold and rec.fault is None:
             s.hold()
         if len(s.task.circuits) != n_before:
-            self._maybe_switch_to_dpcc(now, rec.step)
+            self._on_circuit_end(now, rec.step)
         self.publisher.record(rec)
         if self.recorder is not None:
             self.recorder.step(rec)
@@ -267,6 +282,22 @@ class ControlLoop:
                 and now - self._last_checkpoint_t >= self.config.checkpoint_every_s):
             self.save_checkpoint()
         return rec
+
+    def _on_circuit_end(self, now: float, step: int) -> None:
+        """A circuit ended: note the settings it ran with, maybe switch to DPCC, advance the plan."""
+        s = self.session
+        self.circuit_settings.append({"k": s.control.k, "mode": s.control.mode,
+                                      "gamma": list(s.learner_settings.gamma)})
+        self._maybe_switch_to_dpcc(now, step)
+        plan = self.plan
+        if plan is not None and plan.state in ("running", "paused"):
+            done = len(s.task.circuits)
+            plan = plan.with_(circuits_done=done)
+            if done >= plan.protocol.total:
+                plan = plan.with_(state="done")
+                self.running = False
+                s.events.append(SessionEvent("settings", now, step, "protocol done", plan.to_dict()))
+            self.plan = plan
 
     def _maybe_switch_to_dpcc(self, now: float, step: int) -> None:
         """After ``auto_dpcc_after`` circuits of TPC training, DPCC (once)."""
@@ -298,7 +329,16 @@ class ControlLoop:
             input_source=self.input_source, input_age_s=age,
             timing=self.scheduler.stats.timing_cached(self.session.control.rate_hz),
             recording={} if r is None else {"folder": str(r.folder), "rows": r.written, "dropped": r.dropped},
-            auto_dpcc_after=self.auto_dpcc_after)
+            auto_dpcc_after=self.auto_dpcc_after, circuit_settings=self.circuit_settings,
+            plan=None if self.plan is None else self._plan_dict())
+
+    def _plan_dict(self) -> dict[str, Any]:
+        # Rebuilt only when the plan object changes (it is immutable).
+        plan = self.plan
+        assert plan is not None
+        if self._plan_cache[0] is not plan:
+            self._plan_cache = (plan, plan.to_dict())
+        return self._plan_cache[1]
 
     # -- thread -------------------------------------------------------------------------
     @property
@@ -415,8 +455,48 @@ class ControlLoop:
         self._build_session(s.task, s.control, s.learner_settings, session=s.with_backend(new))
         self.config = replace(self.config, backend=backend, arm=arm_cfg.name, backend_options=opts)
 
+    def start_plan(self, plan: SessionPlan) -> SessionPlan:
+        """Start a clinician's session: a new session on ``plan.task`` (the learner starts
+        fresh), recorded under the participant's folder, TPC training for
+        ``train_circuits`` then DPCC, stopping after the last assisted circuit."""
+        task = load_task(plan.task)  # a bad name: nothing changed
+        self.plan = plan.with_(state="running", circuits_done=0, folder=None)
+        self._place_sim_arm(task)
+        s = self.session
+        train = plan.protocol.train_circuits
+        mode: Mode = "tpc" if train > 0 else "dpcc"
+        self._build_session(task, s.control.replace(mode=mode, k=self._default_k(task)), s.learner_settings)
+        self.auto_dpcc_after = train if train > 0 else None
+        self.running = True
+        folder = None if self.recorder is None else str(self.recorder.folder)
+        self.plan = self.plan.with_(folder=folder)
+        self.session.events.append(SessionEvent("settings", self.clock.now(), self.session.step_index,
+                                                "protocol start", self.plan.to_dict()))
+        return self.plan
+
+    def pause_plan(self, paused: bool) -> SessionPlan:
+        """Pause (the arm holds) or resume a running plan."""
+        plan = self.plan
+        if plan is None or plan.state not in ("running", "paused"):
+            raise ValueError("no session is under way: start one first")
+        self.plan = plan.with_(state="paused" if paused else "running")
+        self.running = not paused
+        return self.plan
+
+    def stop_plan(self) -> SessionPlan:
+        """End the plan early (the arm holds; the recording stays open until the next session)."""
+        plan = self.plan
+        if plan is None:
+            raise ValueError("no session to stop")
+        if plan.state in ("running", "paused", "ready"):
+            plan = plan.with_(state="stopped")
+        self.plan = plan
+        self.running = False
+        return plan
+
     def reset_task(self) -> None:
         self.session.task.reset()
+        self.circuit_settings = []
 
     def set_running(self, running: bool) -> None:
         self.running = bool(running)

@@ -55,6 +55,8 @@ class Snapshot:
     learner: dict[str, Any]
     recording: dict[str, Any]
     auto_dpcc_after: int | None
+    plan: dict[str, Any] | None = None
+    """The clinician's session plan (:class:`app.live.protocol.SessionPlan` as a dict), if any."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -148,17 +150,22 @@ class SnapshotPublisher:
             self._td_rms_at = self._publishes
         return self._td_rms
 
-    def _circuits_of(self, s: Session) -> tuple[dict[str, Any], ...]:
-        # Circuit dicts are rebuilt only when a circuit completes (not every tick).
+    def _circuits_of(self, s: Session, settings: list[dict[str, Any]]) -> tuple[dict[str, Any], ...]:
+        # Circuit dicts are rebuilt only when a circuit completes (not every tick), each
+        # with the settings in force when it ended (k, mode, gamma) where the loop noted them.
         key = (id(s.task), len(s.task.circuits))
         if self._circuits_key != key:
-            self._circuits = tuple(c.to_dict() for c in s.task.circuits[-200:])
+            circuits = s.task.circuits[-200:]
+            self._circuits = tuple({**c.to_dict(), **(settings[c.index] if c.index < len(settings) else {})}
+                                   for c in circuits)
             self._circuits_key = key
         return self._circuits
 
     def publish(self, s: Session, rec: StepRecord | None, *, now_s: Callable[[], float], arm_joints: tuple[str, ...],
                 running: bool, input_source: str, input_age_s: float | None, timing: LoopTiming,
-                recording: dict[str, Any], auto_dpcc_after: int | None) -> Snapshot:
+                recording: dict[str, Any], auto_dpcc_after: int | None,
+                circuit_settings: list[dict[str, Any]] | None = None,
+                plan: dict[str, Any] | None = None) -> Snapshot:
         """Build and publish the snapshot of ``s`` after step ``rec`` (None: before the first)."""
         command = rec.command_rad_s if rec is not None else np.zeros(len(s.joints))
         snap = Snapshot(
@@ -180,7 +187,7 @@ class SnapshotPublisher:
             input_source=input_source,
             input_age_s=input_age_s,
             task={**s.task.progress(), "name": s.task.name},
-            circuits=self._circuits_of(s),
+            circuits=self._circuits_of(s, circuit_settings or []),
             td_error=tuple(float(x) for x in s.td.delta),
             td_error_rms=self._td_rms_cached(s),
             timing=timing,
@@ -188,6 +195,7 @@ class SnapshotPublisher:
             learner=s.learner_settings.to_dict(),
             recording=recording,
             auto_dpcc_after=auto_dpcc_after,
+            plan=plan,
         )
         self._snapshot = snap
         return snap

@@ -18,7 +18,7 @@ from app.live.input_arbiter import ExternalSource
 __all__ = [
     "ExternalSource", "HealthRead", "InputUpdate", "InputMessage", "InputRead", "TaskUpdate", "TaskRead",
     "TaskListRead", "RunningRead", "CircuitsRead", "CheckpointSave", "CheckpointLoad", "CheckpointRead",
-    "FaultRead", "RecordingRead", "HistoryRead", "MetricsRead", "ProcessRead", "LearnerStatsRead",
+    "FaultRead", "RecordingRead", "SessionStart", "SessionRead", "ReportRead", "HistoryRead", "MetricsRead", "ProcessRead", "LearnerStatsRead",
 ]
 
 
@@ -213,3 +213,36 @@ class EmgCalibrate(BaseModel):
 
     phase: EmgPhase = _emg_field("phase")
     seconds: float = _emg_field("seconds", 3.0)
+
+
+class SessionStart(BaseModel):
+    """A clinician's session: who, which task, and the protocol (training, then assisted)."""
+
+    model_config = _STRICT
+
+    participant: str = Field(max_length=64, description="folder-safe name: letters, digits, - _ .")
+    session: str = Field(max_length=64, description="folder-safe name: letters, digits, - _ .")
+    task: str = Field(max_length=200, description="a built-in layout name (GET /api/tasks)")
+    train_circuits: int = Field(ge=0, le=500, description="TPC training circuits first (the paper: 30)")
+    assisted_circuits: int = Field(ge=0, le=500, description="then DPCC circuits (the paper: 53)")
+
+
+class SessionRead(BaseModel):
+    plan: dict[str, Any] | None
+    """participant, session, task, protocol, state (ready | running | paused | done | stopped),
+    circuits_done, phase (training | assisted | finished), progress ("training: circuit 2 of 30"),
+    folder (the recording)."""
+    next_step: str
+    """What the person should do now (from the task's progress, never from the predictions)."""
+    presets: dict[str, dict[str, int]]
+    report: str | None
+    """URL of the last report's index.html (None: none written yet)."""
+
+
+class ReportRead(BaseModel):
+    url: str
+    """Where the report's index.html is served (GET)."""
+    path: str
+    """index.html on the server."""
+    seconds: float
+    """How long writing it took."""

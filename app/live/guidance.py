@@ -1,0 +1,118 @@
+"""The "what to do now" line: the next step for the person driving the arm.
+
+:func:`next_step` is a pure function of the task's progress, the arm's angles, the
+attended joint and the task's layout (plus fault, run and plan state). It never
+looks at the learner's predictions or the control mode: it tells the person what
+the *task* asks of them, the same in training and in assisted circuits.
+
+Which joint the task asks for:
+
+* waypoints: the current leg's joint order (the layout's ``legs[i].order``): the
+  first joint in that order still farther than half the tolerance from the target;
+  within the tolerance: hold;
+* maze: along the corridor's centre line toward the current barrier (forward to the
+  turn, backward to the start): the joint with the larger remaining offset to the
+  next corner that is not yet reached (1 cm-rad); touching a wall: back inside.
+
+Up (arrow up / right, signal > 0) moves a joint toward larger angles.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+__all__ = ["next_step", "joint_words"]
+
+_REACHED_RAD = 0.01
+
+
+def joint_words(name: str) -> str:
+    """``wrist_flexion`` -> ``wrist flexion``."""
+    return str(name).replace("_", " ")
+
+
+def _direction(delta: float) -> str:
+    return "up (↑)" if delta > 0 else "down (↓)"
+
+
+def _waypoint_joint(task: Mapping[str, Any], q: Sequence[float], joints: Sequence[str],
+                    layout: Mapping[str, Any]) -> tuple[int, float] | None:
+    target = task.get("target")
+    wps = layout.get("waypoints", {})
+    if target not in wps:
+        return None
+    c = wps[target]
+    tol = float(layout.get("tolerance_rad", 0.02))
+    err = [float(c[i]) - float(q[i]) for i in range(len(joints))]
+    if math.hypot(*err) <= tol:
+        return None
+    leg = int(task.get("leg", -1))
+    legs = layout.get("legs", [])
+    order = list(legs[leg]["order"]) if 0 <= leg < len(legs) else list(joints)
+    for name in order:
+        i = list(joints).index(name)
+        if abs(err[i]) > tol / 2:
+            return i, err[i]
+    i = max(range(len(err)), key=lambda k: abs(err[k]))
+    return i, err[i]
+
+
+def _maze_joint(task: Mapping[str, Any], q: Sequence[float], layout: Mapping[str, Any]) -> tuple[int, float] | None:
+    pts = [tuple(float(x) for x in p) for p in layout.get("centerline", [])]
+    if len(pts) < 2:
+        return None
+    forward = task.get("target") == "turn"
+    x, y = float(q[0]), float(q[1])
+    # The nearest segment of the centre line.
+    best, best_d = 0, math.inf
+    for i in range(len(pts) - 1):
+        (ax, ay), (bx, by) = pts[i], pts[i + 1]
+        dx, dy = bx - ax, by - ay
+        L2 = dx * dx + dy * dy
+        t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
+        d = math.hypot(x - (ax + t * dx), y - (ay + t * dy))
+        if d < best_d:
+            best, best_d = i, d
+    ahead = pts[best + 1:] if forward else pts[:best + 1][::-1]
+    for px, py in ahead:
+        err = (px - x, py - y)
+        if max(abs(err[0]), abs(err[1])) > _REACHED_RAD:
+            i = 0 if abs(err[0]) >= abs(err[1]) else 1
+            return i, err[i]
+    return None
+
+
+def next_step(*, task: Mapping[str, Any], angles_rad: Sequence[float], attended_index: int,
+              joints: Sequence[str], layout: Mapping[str, Any], fault: str | None = None,
+              running: bool = True, plan: Mapping[str, Any] | None = None) -> str:
+    """One sentence: what the person should do now (see module docstring)."""
+    if fault:
+        return "The arm is holding because of a fault. Check the arm, then press Reset fault."
+    state = None if plan is None else plan.get("state")
+    if state == "done":
+        return "Session finished. Press Report to write and open the report."
+    if state == "paused":
+        return "Paused: the arm holds. Press Resume to carry on."
+    if state == "stopped":
+        return "Session stopped. Press Report for the report, or start a new session."
+    if not running:
+        return "Stopped: the arm holds. Press Start to begin."
+    target = task.get("target")
+    where = {"start": "the start barrier", "turn": "the turn barrier"}.get(str(target), f"waypoint {target}")
+    attended = joint_words(joints[attended_index]) if 0 <= attended_index < len(joints) else "?"
+    if task.get("holding"):
+        return f"Hold still at {where}."
+    if task.get("kind") == "maze":
+        need = _maze_joint(task, angles_rad, layout)
+    else:
+        need = _waypoint_joint(task, angles_rad, joints, layout)
+    if need is None:
+        return f"Hold still at {where}."
+    i, delta = need
+    name = joint_words(joints[i])
+    lead = "Touching a wall: " if task.get("touching") else ""
+    if i != attended_index:
+        return f"{lead}Switch to the {name} (toggle: space / button A), now on the {attended}."
+    return f"{lead}Move the {name} {_direction(delta)} toward {where}."
