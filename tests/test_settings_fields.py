@@ -159,6 +159,15 @@ class _Handle(SimpleNamespace):
     def on_click(self, fn: Any) -> None:
         self.callback = fn
 
+    def on_submit(self, fn: Any) -> None:
+        self.callback = fn
+
+    def __enter__(self) -> _Handle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
 
 class _FakeGui:
     """Records what the dashboard's controls ask viser for."""
@@ -189,6 +198,18 @@ class _FakeGui:
     def add_markdown(self, content: str, **kw: Any) -> _Handle:
         return self._add("markdown", f"markdown{len(self.widgets)}", content=content, **kw)
 
+    def add_html(self, content: str, **kw: Any) -> _Handle:
+        return self._add("html", f"html{len(self.widgets)}", content=content, **kw)
+
+    def add_text(self, label: str, **kw: Any) -> _Handle:
+        return self._add("text", label, **kw)
+
+    def add_form(self, label: str | None, **kw: Any) -> _Handle:
+        return self._add("form", f"form{len(self.widgets)}", **kw)
+
+    def add_folder(self, label: str, **kw: Any) -> _Handle:
+        return self._add("folder", label, **kw)
+
 
 def test_dashboard_widgets_offer_exactly_the_fields_values() -> None:
     from app.live.dashboard._controls import Controls
@@ -209,6 +230,10 @@ def test_dashboard_widgets_offer_exactly_the_fields_values() -> None:
             assert w.kind == "dropdown" and w.options == spec.choices, label
         elif spec.type is bool:
             assert w.kind == "checkbox", label
+        elif w.kind == "text":  # typed numbers: the hint states the field's range; the value is inside it
+            assert spec.range_text() in w.hint, label
+            assert spec.contains(float(w.value)), label
+            continue
         else:
             assert (w.min, w.max, w.step) == spec.widget_range(), label
             # Every value the widget offers is allowed, and it reaches to within a step of each bound.

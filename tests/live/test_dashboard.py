@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from functools import partial
+from typing import Any
 
 import numpy as np
 import pytest
@@ -92,33 +93,61 @@ def test_arm_pose_matches_the_urdf() -> None:
         server.stop()
 
 
-def test_widget_changes_go_through_apply_settings(running: tuple[ControlLoop, Dashboard]) -> None:
+def _type(field: Any, text: str) -> None:
+    """As a browser sends it: the text after each keystroke (each runs on_update)."""
+    for i in range(1, len(text) + 1):
+        field.text.value = text[:i]
+
+
+def test_typed_settings_apply_when_committed_exactly_as_typed(running: tuple[ControlLoop, Dashboard]) -> None:
     loop, dash = running
     c = dash.controls
-    c.k.value = 0.05  # as a browser would: the on_update callback applies it
-    assert read_settings(loop)["k"] == pytest.approx(0.05)
-    assert not c.error.visible
+    k = c.typed["k"]
+    k.debounce_s = 30.0  # only Enter commits in this test
+    events = lambda: [e.data for e in loop.session.events if e.kind == "settings"]  # noqa: E731
+    n0 = len(events())
+    k.text.value = ""
+    _type(k, "0.1")  # passes through "0" and "0.": neither is applied nor refused
+    assert len(events()) == n0 and k.state == "pending"
+    k.commit()  # Enter
+    assert read_settings(loop)["k"] == 0.1 and events()[n0:] == [{"k": 0.1}]
+    assert k.state == "applied" and "k = 0.1" in k.marker.content
 
-    c.k.value = 2.0  # k must be <= 1: refused, nothing changes, the widget reverts
-    assert read_settings(loop)["k"] == pytest.approx(0.05)
-    assert c.k.value == pytest.approx(0.05)
-    assert c.error.visible and "k" in c.error.content
+    k.text.value = ""
+    _type(k, "2")  # k must be <= 1: refused, nothing changes, the field keeps "2"
+    k.commit()
+    assert read_settings(loop)["k"] == 0.1 and k.text.value == "2"
+    assert k.state == "refused" and "k must be in (0, 1], got 2" in k.marker.content
+    c.sync()
+    assert k.text.value == "2"  # not overwritten while the loop's value is unchanged
 
-    c.gamma.value = 0.9
+    g = c.typed["gamma"]
+    g.text.value = "0.9"
+    g.commit()
     assert read_settings(loop)["gamma"] == pytest.approx([0.9, 0.9])
-    c.gamma.value = 1.0  # gamma must be < 1
-    assert read_settings(loop)["gamma"] == pytest.approx([0.9, 0.9])
-    assert c.gamma.value == pytest.approx(0.9)
+    g.text.value = "abc"
+    g.commit()
+    assert "not a number" in g.marker.content and read_settings(loop)["gamma"] == pytest.approx([0.9, 0.9])
 
     c.mode.value = "dpcc"
     c.learning.value = False
     assert read_settings(loop)["mode"] == "dpcc" and read_settings(loop)["learning"] is False
 
 
+def test_a_pause_commits_the_typed_value(running: tuple[ControlLoop, Dashboard]) -> None:
+    loop, dash = running
+    lam = dash.controls.typed["lambda_"]
+    lam.debounce_s = 0.2
+    _type(lam, "0.75")
+    assert read_settings(loop)["lambda"] != 0.75
+    assert _wait_for(lambda: read_settings(loop)["lambda"] == 0.75, 3.0)
+    assert lam.state == "applied"
+
+
 def test_widgets_follow_changes_made_elsewhere(running: tuple[ControlLoop, Dashboard]) -> None:
     loop, dash = running
     apply_settings(loop, {"k": 0.3, "input_source": "api"})  # as the HTTP API would
-    assert _wait_for(lambda: dash.controls.k.value == pytest.approx(0.3)
+    assert _wait_for(lambda: dash.controls.k.value == "0.3"
                      and dash.controls.input_source.value == "api", 3.0)
     time.sleep(0.3)
     # Showing the loop's values applied nothing back: one settings change, the API's.

@@ -1,8 +1,11 @@
 """The dashboard's settings widgets, kept in step with the loop.
 
 Every change a user makes goes through :func:`app.live.settings.apply_settings`
-(the one validated path, shared with the HTTP API); a refused change is shown
-and the widget goes back to the loop's value. Settings changed elsewhere (the
+(the one validated path, shared with the HTTP API). Choices (mode, input source,
+learning, task) apply at once; a refused one is shown and the widget goes back to
+the loop's value. Numeric settings are typed and apply when committed (Enter or a
+pause), exactly as typed, or are refused with the reason next to the field, which
+keeps the typed text (:mod:`._fields`). Settings changed elsewhere (the
 API) are polled with :func:`read_settings` and written into the widgets.
 
 Widget ranges and choices come from the settings' field tables
@@ -30,12 +33,27 @@ from app.control.settings import CONTROL_FIELDS
 from app.learning.settings import LEARNER_FIELDS
 from app.live.input_arbiter import INPUT_FIELDS
 from app.live.loop import ControlLoop
-from app.live.settings import SettingsError, apply_settings, read_settings
+from app.live.settings import SETTINGS_FIELDS, SettingsError, apply_settings, read_settings
 from app.tasks import available_layouts
+
+from ._fields import TypedField
 
 __all__ = ["Controls", "describe_error"]
 
 log = logging.getLogger(__name__)
+
+_SPECS = {f.name: f for f in SETTINGS_FIELDS}
+_MORE: tuple[tuple[str, str, str], ...] = (
+    ("lambda_", "Trace decay λ", "True Online TD(λ) trace decay."),
+    ("alpha", "Step size α", "Learning step size (divided by the 101 active features)."),
+    ("user_speed_rad_s", "User speed (rad/s)", "Joint speed at full signal."),
+    ("hold_after_toggle_s", "Hold after toggle (s)", "DPCC waits this long after a toggle."),
+    ("deadband", "Signal deadband", "Signals smaller than this count as 0."),
+    ("automation_speed_cap_rad_s", "Automation speed cap (rad/s)", "DPCC's joints move no faster than this."),
+    ("rate_hz", "Loop rate (Hz)", "Control and learning steps per second."),
+    ("input_timeout_s", "Input timeout (s)", "External input older than this counts as 0 (the arm holds)."),
+)
+"""The numeric settings in the collapsed "More settings" folder (k and γ are on top)."""
 
 #: After a user touches a widget, the poll leaves it alone this long (the
 #: change may still be on its way to the loop).
@@ -69,16 +87,16 @@ class Controls:
         if task_name not in tasks:
             tasks.append(task_name)
 
-        k_min, k_max, k_step = CONTROL_FIELDS["k"].widget_range()
-        g_min, g_max, g_step = LEARNER_FIELDS["gamma"].widget_range()
         self.mode = gui.add_dropdown("Control mode", CONTROL_FIELDS["mode"].choices or (), initial_value=s["mode"],
                                      hint="TPC: the user moves one joint at a time. DPCC: joints the user is "
                                           "not moving follow the learned predictions (Eq. 1).")
-        self.k = gui.add_slider("DPCC gain k", min=k_min, max=k_max, step=k_step, initial_value=float(s["k"]),
-                                hint="Eq. 1 gain: the fraction of the way to the prediction per step.")
-        self.gamma = gui.add_number("GVF discount γ", initial_value=float(s["gamma"][0]), min=g_min, max=g_max,
-                                    step=g_step, hint="Prediction timescale: about 1/(1-γ) steps ahead "
-                                                     "(0.95 = 20 steps = 0.67 s at 30 Hz).")
+        self._commit_lock = threading.Lock()
+        self.typed: dict[str, TypedField] = {}
+        self._add_typed(gui, s, "k", "DPCC gain k", "Eq. 1 gain: the fraction of the way to the prediction per step.")
+        self._add_typed(gui, s, "gamma", "GVF discount γ", "Prediction timescale: about 1/(1-γ) steps ahead "
+                                                          "(0.95 = 20 steps = 0.67 s at 30 Hz); all joints.")
+        self.k = self.typed["k"].text
+        self.gamma = self.typed["gamma"].text
         self.learning = gui.add_checkbox("Learning", initial_value=bool(s["learning"]),
                                          hint="True Online TD(λ) updates on or off.")
         self.input_source = gui.add_dropdown("Input source", INPUT_FIELDS["input_source"].choices or (),
@@ -95,12 +113,13 @@ class Controls:
                                                 hint="Record 3 s relaxed, then 3 s contracting each site in "
                                                      "turn: sets each channel's Smin/Smax (saved).")
             self.emg_status = gui.add_markdown("EMG calibration: not recorded this session")
+        with gui.add_folder("More settings", expand_by_default=False):
+            for name, label, hint in _MORE:
+                self._add_typed(gui, s, name, label, hint)
         self.error = gui.add_markdown("", visible=False)
 
         self._fields: dict[str, tuple[Any, Callable[[dict[str, Any]], Any]]] = {
             "mode": (self.mode, lambda r: r["mode"]),
-            "k": (self.k, lambda r: float(r["k"])),
-            "gamma": (self.gamma, lambda r: float(r["gamma"][0])),
             "learning": (self.learning, lambda r: bool(r["learning"])),
             "input_source": (self.input_source, lambda r: r["input_source"]),
         }
@@ -110,6 +129,23 @@ class Controls:
         self.run.on_click(self._on_run)
         if self.emg_cal is not None:
             self.emg_cal.on_click(self._on_emg_cal)
+
+    def _add_typed(self, gui: viser.GuiApi, s: dict[str, Any], name: str, label: str, hint: str) -> None:
+        spec = _SPECS[name]
+        key = spec.public_name
+        if name == "gamma":
+            def read(r: dict[str, Any]) -> float:
+                return float(r["gamma"][0])
+
+            def update(v: float) -> dict[str, Any]:
+                return {"gamma": [v] * len(self.loop.session.joints)}
+        else:
+            def read(r: dict[str, Any]) -> float:
+                return float(r[key])
+
+            def update(v: float) -> dict[str, Any]:
+                return {key: v}
+        self.typed[name] = TypedField(gui, self.loop, spec, label, read, update, read(s), self._commit_lock, hint=hint)
 
     # -- programmatic writes -------------------------------------------------------
     def _set_quietly(self, handle: Any, value: Any) -> None:
@@ -213,6 +249,8 @@ class Controls:
             if self.emg_status.content != text:
                 self.emg_status.content = text
         s = read_settings(self.loop)
+        for field in self.typed.values():
+            field.sync(s, _USER_QUIET_S)
         now = time.monotonic()
         for name, (handle, from_settings) in self._fields.items():
             if now - self._touched.get(name, -1e9) < _USER_QUIET_S:
