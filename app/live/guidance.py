@@ -23,7 +23,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["next_step", "joint_words"]
+__all__ = ["next_step", "joint_words", "fault_help"]
 
 _REACHED_RAD = 0.01
 
@@ -116,3 +116,22 @@ def next_step(*, task: Mapping[str, Any], angles_rad: Sequence[float], attended_
     if i != attended_index:
         return f"{lead}Switch to the {name} (toggle: space / button A), now on the {attended}."
     return f"{lead}Move the {name} {_direction(delta)} toward {where}."
+
+
+_FAULT_CAUSES = (
+    ("not following", "a joint did not move as commanded: something may block it, or a servo is stuck"),
+    ("read failed", "the readings from the arm stopped: check its cable and power"),
+    ("write failed", "commands could not be sent to the arm: check its cable and power"),
+    ("stale", "the arm's sensors stopped updating"),
+    ("non-finite", "the arm reported an impossible (not a number) angle"),
+    ("outside limits", "the arm reported an angle outside its limits"),
+    ("overrun", "the control loop fell behind (the computer is overloaded)"),
+)
+
+
+def fault_help(reason: str) -> str:
+    """What a latched fault means and how to clear it, for the red banner."""
+    cause = next((text for key, text in _FAULT_CAUSES if key in reason), "the safety check stopped the arm")
+    return (f"The arm stopped and holds still for safety: {cause}. To clear it: make sure the arm is free "
+            "and nothing is in its way, then press Reset fault. If the fault comes back at once, stop "
+            "the session and call the engineer.")

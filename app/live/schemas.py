@@ -234,6 +234,9 @@ class SessionRead(BaseModel):
     folder (the recording)."""
     next_step: str
     """What the person should do now (from the task's progress, never from the predictions)."""
+    fault: str | None
+    fault_help: str | None
+    """What the fault means and how to clear it (None: no fault)."""
     presets: dict[str, dict[str, int]]
     report: str | None
     """URL of the last report's index.html (None: none written yet)."""

@@ -190,6 +190,9 @@ def _run(args: argparse.Namespace, api_sock: socket.socket, supervisor: Supervis
         if supervisor.stopping.is_set():
             return supervisor.exit_code
         viser_port = None if dashboard is None else dashboard.port
+        if dashboard is not None:  # the dashboard links to the report the API serves
+            shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+            dashboard.api_url = f"http://{shown if ':' not in shown else f'[{shown}]'}:{api_port}"
         if dashboard is not None:
             message = _guard_dashboard(dashboard, args, security)
             if message:

@@ -140,8 +140,8 @@ def test_a_pause_commits_the_typed_value(running: tuple[ControlLoop, Dashboard])
     lam.debounce_s = 0.2
     _type(lam, "0.75")
     assert read_settings(loop)["lambda"] != 0.75
-    assert _wait_for(lambda: read_settings(loop)["lambda"] == 0.75, 3.0)
-    assert lam.state == "applied"
+    assert _wait_for(lambda: lam.state == "applied", 3.0)
+    assert read_settings(loop)["lambda"] == 0.75
 
 
 def test_widgets_follow_changes_made_elsewhere(running: tuple[ControlLoop, Dashboard]) -> None:
@@ -272,4 +272,28 @@ def test_table_one_statistics() -> None:
     assert phase_stats(cs, "dpcc")["tog_std"] == 0.0
     md = circuits_markdown(cs)
     assert "| TPC | 2 | 7.0 ± 1.4 (6) | 28.0 ± 2.8 (26.0) | 0.5 |" in md
-    assert "| 3 | DPCC | 3 | 22.0 | 2 |" in md
+    assert "| 3 | DPCC | – | 3 | 22.0 | 2 |" in md  # no k noted for these circuits
+
+
+def test_circuit_table_shows_the_k_each_circuit_ran_with() -> None:
+    cs = [{"index": i, "phase": p, "toggles": 5, "time_s": 20.0, "contacts": 0, "k": k, "mode": p}
+          for i, (p, k) in enumerate([("tpc", 0.1), ("dpcc", 0.1), ("dpcc", 0.05)])]
+    md = circuits_markdown(cs)
+    assert "| 3 | DPCC | 0.05 | 5 | 20.0 | 0 |" in md and "| 2 | DPCC | 0.1 | 5 | 20.0 | 0 |" in md
+    assert "DPCC circuits ran with different k" in md
+
+
+def test_status_says_what_to_do_and_explains_a_fault(running: tuple[ControlLoop, Dashboard]) -> None:
+    loop, dash = running
+    from app.live.dashboard._status import status_html
+    from app.live.session_service import guidance
+
+    snap = loop.snapshot
+    text = status_html(snap, next_step=guidance(loop, snap))
+    assert "WHAT TO DO NOW" in text and 'data-testid="fault"' not in text
+    loop.call(lambda: loop.session._latch(loop.clock.now(), "arm not following its commands (9 mrad off)", 0))
+    assert _wait_for(lambda: dash.fault_reset.visible, 3.0)
+    assert _wait_for(lambda: "press Reset fault" in dash.status.content, 3.0)
+    dash._on_fault_reset()
+    assert loop.session.fault is None
+    assert _wait_for(lambda: not dash.fault_reset.visible, 3.0)

@@ -104,7 +104,7 @@ class Controls:
                                              hint="sim: the simulated user; browser: the input page; api: HTTP.")
         self.task = gui.add_dropdown("Task", tuple(tasks), initial_value=task_name,
                                      hint="Switching starts a new session (the learner starts fresh).")
-        self.run = gui.add_button_group("Session", ("Start", "Stop", "Reset task"))
+        self.run = gui.add_button_group("Task run", ("Start", "Stop", "Reset task"))
         self.emg_cal = None
         self.emg_status = None
         if loop.emg is not None:

@@ -28,7 +28,9 @@ import viser
 from app.live.loop import ControlLoop, Snapshot
 from app.live.viser_guard import harden_viser
 
+from app.live import session_service
 from ._controls import Controls
+from ._session_panel import SessionPanel, reset_fault
 from ._plots import JointSpaceChart, TraceCharts
 from ._scene import ArmScene
 from ._status import circuits_markdown, status_html
@@ -69,6 +71,8 @@ class Dashboard:
         self.trace_hz = float(trace_hz)
         self.window_s = float(window_s)
         self._verbose = verbose
+        self.api_url: str | None = None
+        """The HTTP API's base URL (``serve`` sets it): the Report button links the report there."""
         self.server: viser.ViserServer | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -150,6 +154,7 @@ class Dashboard:
         gui.main_panel.dock_right()
         gui.main_panel.set_width(350)
         self.status = gui.add_html(status_html(snap), order=0)
+        self._build_session_ui(gui)
         with gui.add_folder("Controls", order=1):
             self.controls = Controls(gui, self.loop)
             self.ghost_checkbox = gui.add_checkbox("Show prediction ghost", initial_value=True)
@@ -169,6 +174,29 @@ class Dashboard:
         self._circuits_folder: Any = None
         self._session: Any = None
         self._on_new_session(snap)
+
+    def _build_session_ui(self, gui: viser.GuiApi) -> None:
+        """The fault reset (shown with a fault) and the clinician's Session panel."""
+        self.fault_reset = gui.add_button("Reset fault", color="red", icon=viser.Icon.REFRESH_ALERT, order=0.1,
+                                          visible=False, hint="Clears the fault after the cause is fixed; "
+                                                              "the arm holds until then.")
+        self.fault_reset.on_click(lambda _e: self._on_fault_reset())
+        self.session_panel = SessionPanel(gui, self.loop, api_url=lambda: self.api_url, order=0.5)
+
+    def _on_fault_reset(self) -> None:
+        try:
+            still = reset_fault(self.loop)
+        except TimeoutError:
+            still = "the control loop did not answer"
+        if still:
+            self.session_panel._say(f"The fault came back at once: {still}", "#e03131")
+
+    def _tick_session(self, snap: Snapshot) -> str:
+        """Session widgets follow the loop; the "what to do now" line for the status."""
+        if self.fault_reset.visible != bool(snap.fault):
+            self.fault_reset.visible = bool(snap.fault)
+        self.session_panel.refresh()
+        return session_service.guidance(self.loop, snap)
 
     def _on_new_session(self, snap: Snapshot) -> None:
         """(Re)draw everything that depends on the task: a new session (task switch)."""
@@ -252,7 +280,8 @@ class Dashboard:
                 self.joint_space.handle.title = title
         if now >= due["status"]:
             due["status"] = now + 1.0 / _STATUS_HZ
-            text = status_html(snap, dashboard_cost_ms=self.update_cost_ms()["cpu_mean"])
+            text = status_html(snap, dashboard_cost_ms=self.update_cost_ms()["cpu_mean"],
+                               next_step=self._tick_session(snap))
             if text != self._status_text:
                 self._status_text = text
                 self.status.content = text

@@ -12,6 +12,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from app.live.guidance import fault_help, joint_words
 from app.live.loop import Snapshot
 
 __all__ = ["status_html", "circuits_markdown", "phase_stats"]
@@ -51,9 +52,34 @@ def _task_line(task: Mapping[str, Any]) -> str:
     return " · ".join(parts)
 
 
-def status_html(snap: Snapshot, *, dashboard_cost_ms: float | None = None) -> str:
-    """The status panel: attended joint (big), DPCC engaged, mode, task progress,
-    fault (red), input source, learning and loop timing."""
+def next_step_html(text: str, plan: Mapping[str, Any] | None) -> str:
+    """The "what to do now" line (and the protocol's progress, when a session runs)."""
+    progress = ""
+    if plan:
+        who = f"{plan.get('participant', '')} / {plan.get('session', '')}"
+        progress = (f'<div data-testid="progress" style="font-size:12.5px;color:#495057;margin-top:2px">'
+                    f'<b>{html.escape(str(plan.get("progress", "")))}</b> · {html.escape(who)} '
+                    f'· {html.escape(str(plan.get("state", "")))}</div>')
+    return ('<div style="margin:6px 0 2px 0;padding:7px 9px;border-radius:8px;background:#efeafe;'
+            'border-left:4px solid #845ef7">'
+            '<div style="font-size:10.5px;letter-spacing:.08em;color:#6741d9">WHAT TO DO NOW</div>'
+            f'<div data-testid="next-step" style="font-size:14px;font-weight:650;color:#212529">{html.escape(text)}</div>'
+            f'{progress}</div>')
+
+
+def fault_html(fault: str | None) -> str:
+    """The red banner: what happened and how to clear it ("" without a fault)."""
+    if not fault:
+        return ""
+    return ('<div data-testid="fault" style="margin:6px 0;padding:7px 9px;border-radius:6px;background:#ffe3e3;'
+            f'color:#c92a2a"><div style="font-weight:700">Fault: {html.escape(str(fault))}</div>'
+            f'<div style="font-size:12px;margin-top:2px">{html.escape(fault_help(str(fault)))}</div></div>')
+
+
+def status_html(snap: Snapshot, *, dashboard_cost_ms: float | None = None, next_step: str | None = None) -> str:
+    """The status panel: attended joint (big), DPCC engaged, mode, what to do now and
+    the protocol's progress, task progress, fault (red, explained), input source,
+    learning and loop timing."""
     mode = snap.mode.upper()
     mode_badge = _badge(mode, "#fff", "#f08c00" if snap.mode == "dpcc" else "#495057")
     engaged = (_badge("DPCC engaged", "#fff", "#f08c00") if snap.dpcc_engaged
@@ -62,10 +88,8 @@ def status_html(snap: Snapshot, *, dashboard_cost_ms: float | None = None) -> st
     auto = ""
     if snap.mode == "tpc" and snap.auto_dpcc_after is not None:
         auto = f'<div style="font-size:12px;color:#868e96">DPCC from circuit {snap.auto_dpcc_after} on (auto)</div>'
-    fault = ""
-    if snap.fault:
-        fault = ('<div style="margin:6px 0;padding:6px 8px;border-radius:6px;background:#ffe3e3;color:#c92a2a;'
-                 f'font-weight:600">Fault: {html.escape(str(snap.fault))}</div>')
+    fault = fault_html(snap.fault)
+    guide = "" if next_step is None else next_step_html(next_step, snap.plan)
     age = "" if snap.input_age_s is None else f" · last input {snap.input_age_s * 1e3:.0f} ms ago"
     tm = snap.timing
     cost = "" if dashboard_cost_ms is None else f" · dashboard {dashboard_cost_ms:.2f} ms/update"
@@ -79,15 +103,16 @@ def status_html(snap: Snapshot, *, dashboard_cost_ms: float | None = None) -> st
   <div style="display:flex;justify-content:space-between;align-items:flex-end;gap:8px">
     <div>
       <div style="font-size:11px;letter-spacing:.08em;color:#868e96">ATTENDED JOINT</div>
-      <div data-testid="attended" style="font-size:30px;font-weight:700;line-height:1.1">{html.escape(snap.attended)}</div>
+      <div data-testid="attended" style="font-size:30px;font-weight:700;line-height:1.1">{html.escape(joint_words(snap.attended))}</div>
     </div>
     <div style="text-align:right">{mode_badge}{engaged}<br>{running}</div>
   </div>
   <div style="font-size:11px;color:#868e96;margin-top:6px">SIGNAL {snap.signal:+.2f} · input {html.escape(snap.input_source)}{age}</div>
   {_signal_bar(snap.signal)}
+  {fault}
+  {guide}
   {auto}
   <div>{html.escape(str(snap.task.get("name", "")))}: {_task_line(snap.task)}</div>
-  {fault}
   <div style="font-size:12px;color:#495057;margin-top:6px">learning {learning} · γ {gamma}{ahead} · k {snap.control.get("k", 0):.3f}</div>
   <div style="font-size:12px;color:#495057">RMS TD error (10 s): {rms}</div>
   <div style="font-size:11.5px;color:#868e96;margin-top:4px">loop period {tm.period_mean_ms:.1f} ms · p99 lateness {tm.lateness_p99_ms:.1f} ms
@@ -140,12 +165,18 @@ def circuits_markdown(circuits: Sequence[Mapping[str, Any]], *, last: int = 6, c
                f"| {_pm(st['time_mean'], st['time_std'], st['time_min'], 1)} |")
         rows.append(row + (f" {_f(st['contacts_mean'])} |" if contacts else ""))
     out = "\n".join(rows) + "\n\n<small>n circuits; avg ± sd (min / fastest), as in Table I</small>"
+    ks = {round(float(c["k"]), 6) for c in circuits if c.get("phase") == "dpcc" and c.get("k") is not None}
+    if len(ks) > 1:
+        out += ("\n\n<small><b>DPCC circuits ran with different k</b> ("
+                + ", ".join(f"{k:.4g}" for k in sorted(ks)) + "): see the k column.</small>")
     if not circuits:
         return out + "\n\nNo circuit finished yet."
     recent = list(circuits)[-last:][::-1]
-    lines = ["| circuit | phase | toggles | time (s) |" + (" contacts |" if contacts else ""),
-             "|:---:|:---:|:---:|:---:|" + (":---:|" if contacts else "")]
+    lines = ["| circuit | phase | k | toggles | time (s) |" + (" contacts |" if contacts else ""),
+             "|:---:|:---:|:---:|:---:|:---:|" + (":---:|" if contacts else "")]
     for c in recent:
-        line = f"| {int(c['index']) + 1} | {str(c['phase']).upper()} | {int(c['toggles'])} | {float(c['time_s']):.1f} |"
+        k = f"{float(c['k']):.4g}" if c.get("k") is not None else "–"
+        line = (f"| {int(c['index']) + 1} | {str(c['phase']).upper()} | {k} | {int(c['toggles'])} "
+                f"| {float(c['time_s']):.1f} |")
         lines.append(line + (f" {int(c.get('contacts', 0))} |" if contacts else ""))
     return out + "\n\n**Last circuits**\n\n" + "\n".join(lines)

@@ -13,6 +13,7 @@ import time
 from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse, RedirectResponse
 
+from app.live.guidance import fault_help
 from app.live.protocol import PRESETS
 from app.live.routers.deps import LoopDep, body_error, jsonable
 from app.live.schemas import ReportRead, SessionRead, SessionStart
@@ -25,7 +26,9 @@ REPORT_URL = "/api/session/report/index.html"
 
 def session_read(loop: LoopDep) -> SessionRead:
     plan = loop.plan  # immutable: the loop replaces it as it advances
+    fault = loop.snapshot.fault
     return SessionRead(plan=None if plan is None else jsonable(plan.to_dict()), next_step=svc.guidance(loop),
+                       fault=fault, fault_help=None if fault is None else fault_help(fault),
                        presets={k: dataclasses.asdict(v) for k, v in PRESETS.items()},
                        report=REPORT_URL if svc.last_report(loop) is not None else None)
 
