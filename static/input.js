@@ -222,6 +222,38 @@
     window.speechSynthesis.speak(u);
   }
 
+  // The task line in the dashboard's words (app/live/dashboard/_status.py): one status.
+  function targetLabel(t) {
+    return { start: "start barrier", turn: "turn barrier" }[t] || `waypoint ${t}`;
+  }
+
+  function taskLine(s) {
+    const t = s.task || {};
+    const parts = [];
+    const circuit = (t.circuit || 0) + (t.in_circuit ? 1 : 0);
+    parts.push(`circuit ${circuit}` + (t.in_circuit ? "" : " (waiting for the start)"));
+    if (t.target !== undefined && t.target !== null) parts.push(`target ${targetLabel(t.target)}`);
+    if (t.holding) parts.push("holding");
+    if (t.touching) parts.push("touching a wall");
+    parts.push(`toggles ${t.toggles || 0}`);
+    if (t.contacts !== undefined) parts.push(`contacts ${t.contacts}`);
+    if (!s.running) parts.push("stopped");
+    return `${t.name || ""}: ${parts.join(" · ")}`;
+  }
+
+  let faultShown = null;
+
+  function showFault(fault, help) {
+    const box = $("fault");
+    box.hidden = !fault;
+    if (!fault) { faultShown = null; return; }
+    $("fault-title").textContent = "Fault: " + fault;
+    if (help) $("fault-help").textContent = help;
+    else if (faultShown !== fault) $("fault-help").textContent =
+      "The arm stopped and holds still for safety. Make sure it is free, then press Reset fault.";
+    faultShown = fault;
+  }
+
   function showState(s) {
     $("attended").textContent = jointName(s.attended);
     if (lastAttended !== null && s.attended !== lastAttended) speak(jointName(s.attended));
@@ -241,18 +273,35 @@
       if (inputSource === "browser") showNotice("");
     }
     bar($("state-signal-bar"), Number(s.signal) || 0);
-    const t = s.task || {};
-    const parts = [];
-    if (t.name) parts.push(t.name);
-    parts.push(`circuit ${(t.circuit || 0) + (t.in_circuit ? 1 : 0)}`);
-    if (t.target !== undefined) parts.push(`target ${t.target}`);
-    if (t.holding) parts.push("holding");
-    if (!s.running) parts.push("stopped");
-    $("task-line").textContent = parts.join(" · ");
-    const fault = $("fault");
-    fault.hidden = !s.fault;
-    fault.textContent = s.fault ? "Fault: " + s.fault : "";
+    $("task-line").textContent = taskLine(s);
+    showFault(s.fault, null);
   }
+
+  // ---- the session: what to do now, progress, fault help (GET /api/session, 2 Hz) ------------
+  async function pollSession() {
+    try {
+      const r = await fetch("/api/session");
+      if (r.ok) {
+        const v = await r.json();
+        $("next-step").textContent = v.next_step;
+        const p = v.plan;
+        $("progress").textContent = p ? `${p.progress} · ${p.participant} / ${p.session} · ${p.state}` : "";
+        showFault(v.fault, v.fault_help);
+      }
+    } catch (e) { /* the state stream shows the connection */ }
+    setTimeout(pollSession, 500);
+  }
+  pollSession();
+
+  $("fault-reset").addEventListener("click", async () => {
+    // A simulated arm has no hardware to fix: end its injected fault too (409 on a real arm).
+    await fetch("/api/fault/clear-injected", { method: "POST" }).catch(() => null);
+    const r = await fetch("/api/fault/reset", { method: "POST" }).catch(() => null);
+    if (!r || !r.ok) { showNotice("Could not reset the fault: the API did not answer", true); return; }
+    const v = await r.json();
+    if (v.fault) showNotice(`The fault came back at once: ${v.fault}`, true);
+    else showFault(null, null);
+  });
 
   reconnecting(`${wsBase}/api/ws/state?hz=10`, $("conn-state"), { onMessage: showState });
 
@@ -286,6 +335,7 @@
     const note = $("dashboard-note");
     if (params.get("dashboard") === "off") {
       document.body.classList.add("no-dashboard");
+      $("readout").hidden = false;  // no dashboard beside it: this page shows the status
       $("dashboard-link").hidden = true;
       return;
     }

@@ -115,6 +115,38 @@ def dashboard_page(system: System, browser: object) -> Iterator[object]:
         context.close()
 
 
+TYPED_CASES = (
+    ("k", "DPCC gain k", "0.1"),  # the issue's case: 0.1 landed as 0.105
+    ("gamma", "GVF discount γ", "0.9"),
+    ("lambda", "Trace decay λ", "0.85"),
+    ("alpha", "Step size α", "0.15"),
+    ("user_speed_rad_s", "User speed (rad/s)", "0.25"),
+    ("hold_after_toggle_s", "Hold after toggle (s)", "0.45"),
+    ("deadband", "Signal deadband", "0.08"),
+    ("automation_speed_cap_rad_s", "Automation speed cap (rad/s)", "0.75"),
+    ("rate_hz", "Loop rate (Hz)", "25"),
+    ("input_timeout_s", "Input timeout (s)", "0.35"),
+)
+"""(setting, label, what is typed): every numeric setting of the dashboard."""
+
+
+def field_input(page: object, label: str) -> object:
+    """The input beside a viser label."""
+    return page.get_by_text(label, exact=True).locator(  # type: ignore[attr-defined]
+        "xpath=ancestor::div[.//input[not(@type='hidden')]][1]").locator("input:not([type=hidden])").first
+
+
+def retype(inp: object, text: str, *, enter: bool, key_delay_ms: float = 100) -> None:
+    """Clear the field and type ``text`` one key at a time, then Enter (or just stop)."""
+    inp.click()  # type: ignore[attr-defined]
+    inp.press("Control+a")  # type: ignore[attr-defined]
+    inp.press("Backspace")  # type: ignore[attr-defined]
+    inp.press_sequentially(text, delay=key_delay_ms)  # type: ignore[attr-defined]
+    if enter:
+        time.sleep(key_delay_ms / 1e3)
+        inp.press("Enter")  # type: ignore[attr-defined]
+
+
 def _png(data: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), dtype=np.int16)
 
@@ -152,17 +184,43 @@ class TestDashboard:
         assert (sat > 60).mean() > 0.005
 
 
-    def test_k_slider_in_the_browser_changes_the_loop(self, system: System, dashboard_page: object) -> None:
+    def test_typed_settings_land_exactly_as_typed(self, system: System, dashboard_page: object) -> None:
+        """Every numeric setting, typed key by key as a person types (100 ms a key): committed
+        by Enter or by a pause, the loop gets exactly the typed number."""
         page = dashboard_page
-        apply_settings(system.loop, {"k": 0.025})
-        label = page.get_by_text("DPCC gain k", exact=True)  # type: ignore[attr-defined]
-        slider_root = page.locator(f'[id="{label.get_attribute("for")}"]')  # type: ignore[attr-defined]
-        thumb = slider_root.get_by_role("slider")
-        assert wait_for(lambda: thumb.get_attribute("aria-valuenow") == "0.025", 5.0)
-        thumb.focus()
-        for _ in range(5):  # step 0.005
-            thumb.press("ArrowRight")
-        assert wait_for(lambda: abs(read_settings(system.loop)["k"] - 0.05) < 1e-9, 10.0), read_settings(system.loop)["k"]
+        before = read_settings(system.loop)
+        set_running(system.loop, False)  # software WebGL: a still arm keeps the page's timers honest
+        more = page.get_by_text("More settings", exact=True)  # type: ignore[attr-defined]
+        more.click()
+        try:
+            for i, (key, label, text) in enumerate(TYPED_CASES):
+                inp = field_input(page, label)
+                retype(inp, text, enter=i % 2 == 0)  # every other one by a pause (no Enter)
+                got = lambda: read_settings(system.loop)[key]  # noqa: E731
+                want = float(text)
+                field = system.dashboard.controls.typed[key if key != "lambda" else "lambda_"]
+                assert wait_for(lambda: (got()[0] if isinstance(got(), list) else got()) == want, 10.0), \
+                    (key, got(), field.state, field.text.value, inp.input_value())
+                marker = page.locator(f'[data-setting="{key}"]')  # type: ignore[attr-defined]
+                assert wait_for(lambda: marker.get_attribute("data-state") == "applied", 5.0), \
+                    (key, field.state, field.text.value, marker.get_attribute("data-state"))
+                assert inp.input_value() == text  # the field shows what was typed
+            page.screenshot(path=str(system.shots / "dashboard_settings.png"))  # type: ignore[attr-defined]
+            # Refused: the reason beside the field, the typed text kept, nothing changed.
+            for text, reason in (("1.5", "k must be in (0, 1], got 1.5"), ("0,x", "is not a number")):
+                n_events = len(system.loop.session.events)
+                inp = field_input(page, "DPCC gain k")
+                retype(inp, text, enter=True)
+                marker = page.locator('[data-setting="k"]')  # type: ignore[attr-defined]
+                assert wait_for(lambda: marker.get_attribute("data-state") == "refused", 5.0)
+                assert reason in marker.text_content()
+                assert read_settings(system.loop)["k"] == 0.1
+                assert [e for e in system.loop.session.events[n_events:] if e.kind == "settings"] == []
+                time.sleep(1.0)  # the dashboard's sync leaves a refused field alone
+                assert inp.input_value() == text
+        finally:
+            more.click()
+            apply_settings(system.loop, {k: v for k, v in before.items()})
 
 
     def test_traces_receive_data(self, system: System, dashboard_page: object) -> None:
