@@ -98,7 +98,7 @@ def next_step(*, task: Mapping[str, Any], angles_rad: Sequence[float], attended_
     if state == "stopped":
         return "Session stopped. Press Report for the report, or start a new session."
     if not running:
-        return "Stopped: the arm holds. Press Start to begin."
+        return "Stopped: the arm holds. Start a session (Session panel), or press Start under Task run."
     target = task.get("target")
     where = {"start": "the start barrier", "turn": "the turn barrier"}.get(str(target), f"waypoint {target}")
     attended = joint_words(joints[attended_index]) if 0 <= attended_index < len(joints) else "?"

@@ -44,15 +44,15 @@ def start_session(loop: ControlLoop, *, participant: str, session: str, task: st
     current = loop.plan
     if current is not None and current.state in ("running", "paused"):
         raise ValueError(f"session {current.participant}/{current.session} is under way: stop it first")
-    return loop.call(lambda: loop.start_plan(plan), _LOOP_TIMEOUT_S)  # type: ignore[no-any-return]
+    return loop.call(lambda: loop.start_plan(plan), _LOOP_TIMEOUT_S)
 
 
 def pause_session(loop: ControlLoop, paused: bool) -> SessionPlan:
-    return loop.call(lambda: loop.pause_plan(paused), _LOOP_TIMEOUT_S)  # type: ignore[no-any-return]
+    return loop.call(lambda: loop.pause_plan(paused), _LOOP_TIMEOUT_S)
 
 
 def stop_session(loop: ControlLoop) -> SessionPlan:
-    return loop.call(loop.stop_plan, _LOOP_TIMEOUT_S)  # type: ignore[no-any-return]
+    return loop.call(loop.stop_plan, _LOOP_TIMEOUT_S)
 
 
 def _layout(loop: ControlLoop) -> dict[str, Any]:
@@ -85,7 +85,7 @@ def make_report(loop: ControlLoop) -> Path:
     if rec is None:
         raise ReportUnavailable("nothing is recorded (serve was started without --record-dir)")
     try:
-        from app.experiment.report import write_report
+        from app.experiment.report import write_report  # type: ignore[import-not-found,unused-ignore]
     except ImportError:
         raise ReportUnavailable("report not available: this installation has no report writer "
                                 "(app.experiment.report)") from None

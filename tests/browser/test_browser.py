@@ -7,7 +7,9 @@ paused before screenshots. Set ``DPCC_SCREENSHOT_DIR`` to keep the screenshots.
 
 from __future__ import annotations
 
+import importlib.util
 import io
+import json
 import os
 import shutil
 import socket
@@ -67,7 +69,8 @@ class System:
 
 @pytest.fixture(scope="module")
 def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
-    loop = ControlLoop(LoopConfig(task="waypoints", auto_dpcc_after=None))
+    loop = ControlLoop(LoopConfig(task="waypoints", auto_dpcc_after=None,
+                                  record_dir=tmp_path_factory.mktemp("sessions")))
     loop.start()
     dash = Dashboard(loop, port=0)
     dash.start()
@@ -79,6 +82,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="api", daemon=True)
     thread.start()
     assert wait_for(lambda: server.started, 10.0), "the API did not start"
+    dash.api_url = f"http://127.0.0.1:{port}"
     shots = Path(os.environ.get("DPCC_SCREENSHOT_DIR") or tmp_path_factory.mktemp("screens"))
     shots.mkdir(parents=True, exist_ok=True)
     try:
@@ -342,4 +346,131 @@ def test_input_page_embeds_the_dashboard(system: System, browser: object) -> Non
         page.locator("#pad").click()
         page.screenshot(path=str(system.shots / "input_page.png"))
     finally:
+        context.close()
+
+
+# -- the input page: fault reset, the fold ------------------------------------------------------
+
+
+def test_input_page_fault_banner_explains_and_resets(system: System, browser: object) -> None:
+    context = browser.new_context(viewport=VIEWPORT)  # type: ignore[attr-defined]
+    try:
+        page = context.new_page()
+        page.goto(f"{system.api_url}/static/index.html?dashboard=off")
+        page.locator("#conn-state.up").wait_for(timeout=10_000)
+        system.loop.call(lambda: system.loop.backend.inject_fault("nan"))
+        assert wait_for(lambda: system.loop.snapshot.fault is not None, 5.0)
+        banner = page.locator("#fault")
+        banner.wait_for(state="visible", timeout=5000)
+        assert wait_for(lambda: "call the engineer" in (page.locator("#fault-help").text_content() or ""), 5.0)
+        assert wait_for(lambda: "Reset fault" in (page.locator("#next-step").text_content() or ""), 5.0)
+        page.screenshot(path=str(system.shots / "input_fault.png"))
+        page.get_by_role("button", name="Reset fault").click()
+        assert wait_for(lambda: system.loop.snapshot.fault is None, 5.0)
+        banner.wait_for(state="hidden", timeout=5000)
+    finally:
+        system.loop.call(lambda: system.loop.backend.clear_faults())
+        system.loop.call(system.loop.session.clear_fault)
+        context.close()
+
+
+def test_drive_button_is_above_the_fold_at_1366x768(system: System, browser: object) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})  # type: ignore[attr-defined]
+    try:
+        page = context.new_page()
+        page.goto(f"{system.api_url}/")
+        page.locator("#conn-state.up").wait_for(timeout=10_000)
+        button = page.locator("#use-browser")
+        box = button.bounding_box()
+        assert box is not None and box["y"] + box["height"] <= 768, box
+        # One status: beside the dashboard the page shows no second readout.
+        assert page.locator("#readout").is_hidden()
+        page.frame_locator("#dashboard").get_by_text("DPCC gain k", exact=True).wait_for(timeout=30_000)
+        set_running(system.loop, False)
+        time.sleep(2.0)
+        page.screenshot(path=str(system.shots / "input_page_1366x768.png"))
+    finally:
+        context.close()
+
+
+# -- a clinician's session, end to end ----------------------------------------------------------
+
+
+def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(system: System, browser: object) -> None:
+    """From the dashboard only: name the participant and session, pick a 1 + 1 protocol,
+    start (the simulated user drives), clear an injected fault with the Reset button,
+    wait for the end, write the report and download it. Prints the time from opening
+    the page to the first circuit."""
+    loop = system.loop
+    loop.call(lambda: loop.stop_plan() if loop.plan is not None else None)
+    apply_settings(loop, {"input_source": "sim"})
+    context = browser.new_context(viewport={"width": 1366, "height": 768})  # type: ignore[attr-defined]
+    try:
+        page = context.new_page()
+        t_open = time.monotonic()
+        page.goto(system.dashboard_url)
+        page.get_by_text("Participant", exact=True).wait_for(timeout=30_000)
+        t_ready = time.monotonic()
+        retype(field_input(page, "Participant"), "P07", enter=False)
+        retype(field_input(page, "Session name"), "e2e-1", enter=False)
+        page.get_by_text("Protocol", exact=True).locator("xpath=ancestor::div[.//input][1]").locator(
+            "input:not([type=hidden])").first.click()
+        page.get_by_role("option", name="demo (1 training + 1 assisted)").click()
+        assert wait_for(lambda: system.dashboard.session_panel.train.value == 1
+                        and system.dashboard.session_panel.assisted.value == 1, 5.0)
+        assert wait_for(lambda: system.dashboard.session_panel.participant.value == "P07"
+                        and system.dashboard.session_panel.session.value == "e2e-1", 5.0), \
+            (system.dashboard.session_panel.participant.value, system.dashboard.session_panel.session.value)
+        page.get_by_role("button", name="Start session").click()
+        t_start = time.monotonic()
+        assert wait_for(lambda: loop.plan is not None and loop.plan.state == "running", 10.0)
+        plan = loop.plan
+        assert plan is not None and plan.participant == "P07" and plan.session == "e2e-1"
+        assert plan.folder is not None and Path(plan.folder).parent.name == "P07"
+        progress = page.get_by_text("training: circuit 1 of 1", exact=False).first
+        progress.wait_for(timeout=10_000)
+        assert wait_for(lambda: bool(loop.snapshot.task.get("in_circuit")), 60.0, 0.2)
+        t_circuit_start = time.monotonic()
+        assert wait_for(lambda: loop.plan is not None and loop.plan.circuits_done >= 1, 120.0, 0.2)
+        t_first_done = time.monotonic()
+        assert loop.snapshot.mode == "dpcc"
+        # A fault in the assisted circuit: the red banner explains, the Reset button clears it.
+        system.loop.call(lambda: system.loop.backend.inject_fault("nan"))
+        assert wait_for(lambda: loop.snapshot.fault is not None, 5.0)
+        reset = page.get_by_role("button", name="Reset fault")
+        reset.wait_for(state="visible", timeout=10_000)
+        page.get_by_text("press Reset fault", exact=False).first.wait_for(timeout=10_000)
+        set_running(loop, False)
+        time.sleep(1.0)
+        page.screenshot(path=str(system.shots / "dashboard_fault.png"))
+        set_running(loop, True)
+        reset.click()
+        assert wait_for(lambda: loop.snapshot.fault is None, 10.0)
+        reset.wait_for(state="hidden", timeout=10_000)
+        assert wait_for(lambda: loop.plan is not None and loop.plan.state == "done", 120.0, 0.2)
+        t_done = time.monotonic()
+        page.get_by_text("Session finished", exact=False).first.wait_for(timeout=10_000)
+        page.screenshot(path=str(system.shots / "dashboard_session_done.png"))
+        print(f"\nclinician e2e: page open -> panel ready {t_ready - t_open:.1f} s, -> Start {t_start - t_open:.1f} s, "
+              f"-> first circuit under way {t_circuit_start - t_open:.1f} s, -> first circuit done "
+              f"{t_first_done - t_open:.1f} s, -> protocol done {t_done - t_open:.1f} s")
+        (system.shots / "e2e_times.json").write_text(json.dumps({
+            "panel_ready_s": t_ready - t_open, "start_clicked_s": t_start - t_open,
+            "first_circuit_started_s": t_circuit_start - t_open, "first_circuit_done_s": t_first_done - t_open,
+            "protocol_done_s": t_done - t_open}))
+        page.get_by_role("button", name="Report").click()
+        message = page.locator('[data-testid="session-message"]')
+        assert wait_for(lambda: "report" in (message.text_content() or "").lower()
+                        and "writing" not in (message.text_content() or "").lower(), 120.0, 0.5)
+        if importlib.util.find_spec("app.experiment.report") is None:
+            assert "report not available" in (message.text_content() or "")
+            pytest.skip("app.experiment.report (report14) is not merged yet: the download is checked at merge")
+        link = page.locator('[data-testid="report-link"]')
+        link.wait_for(timeout=10_000)
+        href = link.get_attribute("href")
+        assert href is not None and href.startswith(system.api_url)
+        r = context.request.get(href)
+        assert r.ok and "<html" in r.text().lower()
+    finally:
+        set_running(loop, True)
         context.close()

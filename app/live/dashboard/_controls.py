@@ -30,7 +30,6 @@ import viser
 from pydantic import ValidationError
 
 from app.control.settings import CONTROL_FIELDS
-from app.learning.settings import LEARNER_FIELDS
 from app.live.input_arbiter import INPUT_FIELDS
 from app.live.loop import ControlLoop
 from app.live.settings import SETTINGS_FIELDS, SettingsError, apply_settings, read_settings

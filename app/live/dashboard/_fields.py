@@ -182,9 +182,8 @@ class TypedField:
         if self.state == "pending" or time.monotonic() - self.last_edit_s < max(quiet_s, self.debounce_s + 0.5):
             return
         value = float(self.read(settings))
-        if self.state == "refused":
-            if self._refused_at_value is not None and value == self._refused_at_value:
-                return
+        if self.state == "refused" and self._refused_at_value is not None and value == self._refused_at_value:
+            return
         try:
             shown = float(str(self.text.value).strip())
         except ValueError:
@@ -192,8 +191,9 @@ class TypedField:
         if shown == value and self.state != "refused":
             return
         self._quiet.active = True
+        text: Any = self.text  # (viser's typing marks value read-only; it is assignable)
         try:
-            self.text.value = format_value(value)
+            text.value = format_value(value)
         finally:
             self._quiet.active = False
         self.committed_text = self.text.value

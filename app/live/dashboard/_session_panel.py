@@ -39,7 +39,8 @@ def reset_fault(loop: ControlLoop) -> str | None:
         loop.session.clear_fault()
         return loop.session.fault
 
-    return loop.call(clear, 10.0)  # type: ignore[no-any-return]
+    fault: str | None = loop.call(clear, 10.0)
+    return fault
 
 
 class SessionPanel:
@@ -53,7 +54,7 @@ class SessionPanel:
         first = next(iter(PRESETS))
         with gui.add_folder("Session", order=order):
             self.participant = gui.add_text("Participant", "P01", hint="Letters, digits, - _ . (a folder name).")
-            self.session = gui.add_text("Session", time.strftime("visit-%Y%m%d"),
+            self.session = gui.add_text("Session name", time.strftime("visit-%Y%m%d"),
                                         hint="Letters, digits, - _ . (a folder name).")
             self.task = gui.add_dropdown("Session task", tuple(layouts),
                                          initial_value=task if task in layouts else layouts[0])
@@ -88,8 +89,10 @@ class SessionPanel:
     def _on_preset(self, _event: Any) -> None:
         p = PRESETS.get(str(self.preset.value))
         if p is not None:
-            self.train.value = p.train_circuits
-            self.assisted.value = p.assisted_circuits
+            train: Any = self.train  # (viser's typing marks value read-only; it is assignable)
+            assisted: Any = self.assisted
+            train.value = p.train_circuits
+            assisted.value = p.assisted_circuits
 
     def _on_start(self, _event: Any) -> None:
         try:
