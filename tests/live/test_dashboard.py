@@ -297,3 +297,16 @@ def test_status_says_what_to_do_and_explains_a_fault(running: tuple[ControlLoop,
     dash._on_fault_reset()
     assert loop.session.fault is None
     assert _wait_for(lambda: not dash.fault_reset.visible, 3.0)
+
+
+def test_joint_space_axes_are_equal_and_fit_a_flat_maze() -> None:
+    from app.live.dashboard._plots import dot_text, equal_axes
+
+    lo, hi = np.array([-0.45, -0.05]), np.array([0.45, 0.4])  # the maze: 0.9 x 0.45 rad
+    (x0, x1), (y0, y1), aspect = equal_axes(lo, hi)
+    assert (x1 - x0) / (y1 - y0) == pytest.approx(aspect)  # one scale on both axes
+    assert aspect <= 1.3  # not a strip: the chart is at most 1.3 times as wide as high
+    assert x0 < lo[0] and x1 > hi[0] and y0 < lo[1] and y1 > hi[1]  # the whole box fits
+    xs, ys = dot_text("12", 0.0, 0.0, 0.01)
+    assert len(xs) == 8 + 11 and xs.min() == 0.0 and ys.max() == pytest.approx(0.04)
+    assert xs.max() == pytest.approx(0.06)  # the second digit starts 4 pitches right

@@ -259,7 +259,8 @@ class Dashboard:
         now = time.monotonic()
         if snap.step != last_step:
             with server.atomic():
-                self.scene.set_pose(snap.angles_all_rad, snap.prediction_rad, snap.angles_rad, snap.task)
+                self.scene.set_pose(snap.angles_all_rad, snap.prediction_rad, snap.angles_rad, snap.task,
+                                    attended=snap.attended)
         if now >= due["trace"] and snap.t_s != self._traced_t_s:  # (a loop not ticking: nothing new)
             due["trace"] = now + 1.0 / self.trace_hz
             self._traced_t_s = snap.t_s

@@ -33,12 +33,13 @@ __all__ = [
 ]
 
 COLORS: dict[str, str] = {
-    # The paper's Fig. 3a: green bounds, black current angles, yellow prediction,
+    # The paper's Fig. 3a: green bounds, black current angles, the prediction (the paper's yellow is
+    # cyan here, the ghost arm's colour, which no part of the arm has),
     # red waypoints turning green within tolerance, a purple strip for the joint
     # the user can move.
     "bounds": "#2f9e44",
     "current": "#111111",
-    "prediction": "#f5c400",
+    "prediction": "#15aabf",  # cyan: the ghost arm's colour, unlike any part of the arm
     "waypoint": "#e03131",
     "reached": "#2bd35b",
     "target": "#f08c00",
@@ -168,12 +169,58 @@ class _Frame:
     px_per_rad: float
 
 
+_DIGITS = {
+    "0": ("111", "101", "101", "101", "111"), "1": ("010", "110", "010", "010", "111"),
+    "2": ("111", "001", "111", "100", "111"), "3": ("111", "001", "111", "001", "111"),
+    "4": ("101", "101", "111", "001", "001"), "5": ("111", "100", "111", "001", "111"),
+    "6": ("111", "100", "111", "101", "111"), "7": ("111", "001", "010", "010", "010"),
+    "8": ("111", "101", "111", "101", "111"), "9": ("111", "101", "111", "001", "111"),
+}
+"""A 3x5 dot-matrix font: uPlot draws no text in a chart, but it draws points anywhere."""
+
+
+def dot_text(text: str, x: float, y: float, pitch: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points that spell ``text`` (digits; others skipped) with the lower-left corner at
+    (x, y), one dot every ``pitch`` data units."""
+    xs: list[float] = []
+    ys: list[float] = []
+    for k, ch in enumerate(str(text)):
+        rows = _DIGITS.get(ch)
+        if rows is None:
+            continue
+        for r, row in enumerate(rows):
+            for c, bit in enumerate(row):
+                if bit == "1":
+                    xs.append(x + (4 * k + c) * pitch)
+                    ys.append(y + (4 - r) * pitch)
+    return np.array(xs), np.array(ys)
+
+
+def equal_axes(lo: np.ndarray, hi: np.ndarray, *, pad_frac: float = 0.08,
+               aspect_range: tuple[float, float] = (0.8, 1.3)) -> tuple[tuple[float, float], tuple[float, float], float]:
+    """x and y ranges around the box ``lo..hi`` with one scale on both axes (a radian is
+    as long across as up), and the chart's width/height ratio.
+
+    The ratio follows the box but stays in ``aspect_range``, so a flat task (the maze:
+    0.9 x 0.45 rad) is not drawn as a strip: the shorter axis gets more room instead."""
+    span = np.maximum(hi - lo, 1e-6)
+    pad = pad_frac * float(span.max())
+    w, h = float(span[0]) + 2 * pad, float(span[1]) + 2 * pad
+    aspect = float(np.clip(w / h, *aspect_range))
+    if w / h > aspect:
+        h = w / aspect
+    else:
+        w = h * aspect
+    cx, cy = float(lo[0] + hi[0]) / 2, float(lo[1] + hi[1]) / 2
+    return (cx - w / 2, cx + w / 2), (cy - h / 2, cy + h / 2), aspect
+
+
 class JointSpaceChart:
     """The task in the joint space of its first two joints, live (paper Fig. 3a).
 
     Bounds box (green), waypoints (red, green within tolerance, the target ringed
     orange) or corridor walls and barriers, the recent path, the prediction
-    (yellow), the current angles (black) and the strip along which the attended
+    (cyan), the current angles (black) and the strip along which the attended
     joint moves (purple).
     """
 
@@ -192,19 +239,13 @@ class JointSpaceChart:
         hi = np.array([rng[j][1] for j in joints[:2]], dtype=np.float64)
         if len(joints) == 1:  # a one-joint task: a horizontal line at 0
             lo, hi = np.append(lo, -0.1), np.append(hi, 0.1)
-        span = hi - lo
-        pad = 0.08 * span.max()
-        self.frame = _Frame(
-            lo=lo, hi=hi, x_range=(float(lo[0] - pad), float(hi[0] + pad)),
-            y_range=(float(lo[1] - pad), float(hi[1] + pad)),
-            px_per_rad=self.PLOT_PX / float(span[0] + 2 * pad),
-        )
+        x_range, y_range, aspect = equal_axes(lo, hi)
+        self.frame = _Frame(lo=lo, hi=hi, x_range=x_range, y_range=y_range,
+                            px_per_rad=self.PLOT_PX / (x_range[1] - x_range[0]))
         self._static, static_series = self._static_layers()
         series = (uplot.Series(label=f"{joints[0]} (rad)"), *static_series, *self._dynamic_series())
         x_lab = f"{joints[0]} (rad)"
         y_lab = f"{joints[1]} (rad)" if len(joints) > 1 else ""
-        aspect = float(np.clip((self.frame.x_range[1] - self.frame.x_range[0])
-                               / (self.frame.y_range[1] - self.frame.y_range[0]), 0.8, 2.0))
         self.handle = gui.add_uplot(
             data=self.data(lo, lo, 0, np.zeros((0, 2))),
             series=series,
@@ -229,6 +270,17 @@ class JointSpaceChart:
             (np.array([lo[0], hi[0]]), np.array([lo[1], lo[1]])),
         ]
         series = [_line("joint bounds", COLORS["bounds"], 2), _line("joint bounds (bottom)", COLORS["bounds"], 2)]
+        if self.kind == "waypoints":  # each waypoint's number beside it, as in the 3-D view
+            r_rad = self._marker_px(float(self.layout["tolerance_rad"])) / 2 / self.frame.px_per_rad
+            pitch = 2.4 / self.frame.px_per_rad
+            xs, ys = [], []
+            for name, c in self.layout["waypoints"].items():
+                cy = float(c[1]) if len(c) > 1 else 0.0
+                dx, dy = dot_text(name, float(c[0]) + r_rad + 2 * pitch, cy + r_rad * 0.3, pitch)
+                xs.append(dx)
+                ys.append(dy)
+            layers.append((np.concatenate(xs), np.concatenate(ys)))
+            series.append(_scatter("waypoint numbers", COLORS["waypoint"], 2.6, fill=COLORS["waypoint"], width=0))
         if self.kind == "maze":
             left, right = corridor_walls(np.asarray(self.layout["centerline"]), float(self.layout["half_width_rad"]))
             self.walls = (left, right)

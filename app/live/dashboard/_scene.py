@@ -35,7 +35,10 @@ _WALL = (73, 80, 87)
 _CONTACT = (224, 49, 49)
 _BARRIER_START = (47, 158, 68)
 _BARRIER_TURN = (250, 176, 5)
-_GHOST_RGBA = (0.96, 0.77, 0.0, 0.33)  # the prediction's yellow, see-through
+_GHOST_RGBA = (0.08, 0.67, 0.75, 0.35)
+"""The prediction's cyan (as in the charts), see-through: a colour the arm itself has nowhere."""
+_ATTENDED = (132, 94, 247)
+"""The attended joint's highlight: the purple of the joint-space strip."""
 _ARM_STEP_RAD = 2e-4
 """A joint of the arm that moved less than this since it was last drawn is not resent
 (0.01 degree: below a pixel; every resent frame costs ~0.25 ms of Python in viser)."""
@@ -120,6 +123,8 @@ class ArmScene:
         self.ghost = _UrdfPoser(ViserUrdf(server, urdf, root_node_name="/ghost", mesh_color_override=_GHOST_RGBA),
                                 urdf, cfg, _GHOST_STEP_RAD)
         self._ghost_on = True
+        self._highlights = self._joint_highlights(server, urdf)
+        self._highlighted: str | None = None
         self.kin = Kinematics(urdf, joint_names=self.urdf_joints)
         server.scene.add_grid("/floor", width=1.2, height=1.2, cell_size=0.05, section_size=0.25,
                               position=(0.25, 0.0, 0.0), shadow_opacity=0.2)
@@ -136,6 +141,30 @@ class ArmScene:
         self.trail = server.scene.add_line_segments(
             "/trail", np.zeros((1, 2, 3)), (28, 79, 216), thickness=0.004, visible=False)
         self._trail_on = True
+
+    def _joint_highlights(self, server: viser.ViserServer, urdf: yourdfpy.URDF) -> dict[str, Any]:
+        """A translucent purple ball on each actuated joint of the arm (child of the joint's
+        frame, so it moves with the arm); only the attended joint's is shown."""
+        frames = getattr(self.arm.vurdf, "_joint_frames", None)
+        joints = list(urdf.joint_map.values())
+        if frames is None or len(frames) != len(joints):
+            return {}
+        out: dict[str, Any] = {}
+        for joint, frame in zip(joints, frames, strict=True):
+            if joint.name in self.urdf_joints and joint.mimic is None:
+                out[joint.name] = server.scene.add_icosphere(
+                    f"{frame.name}/attended", radius=0.035, color=_ATTENDED, opacity=0.55, visible=False)
+        return out
+
+    def highlight(self, joint: str | None) -> None:
+        """Show the attended joint's highlight (None: none)."""
+        if joint == self._highlighted:
+            return
+        if self._highlighted in self._highlights:
+            self._highlights[self._highlighted].visible = False
+        if joint in self._highlights:
+            self._highlights[joint].visible = True
+        self._highlighted = joint
 
     # -- joint vectors -------------------------------------------------------------
     def urdf_cfg(self, angles_all_rad: Sequence[float]) -> np.ndarray:
@@ -158,9 +187,11 @@ class ArmScene:
 
     # -- per tick -------------------------------------------------------------------
     def set_pose(self, angles_all_rad: Sequence[float], prediction_rad: Sequence[float],
-                 angles_rad: Sequence[float], task: Mapping[str, Any]) -> None:
-        """Arm, ghost and task markers for one snapshot (call inside ``server.atomic()``)."""
+                 angles_rad: Sequence[float], task: Mapping[str, Any], attended: str | None = None) -> None:
+        """Arm, ghost, the attended joint's highlight and task markers for one snapshot
+        (call inside ``server.atomic()``)."""
         cfg = self.urdf_cfg(angles_all_rad)
+        self.highlight(attended)
         self.arm.update(cfg)
         if self._ghost_on:
             self.ghost.update(self.ghost_cfg(cfg, prediction_rad))
