@@ -146,7 +146,7 @@ class ControlLoop:
             self.backend.angles_rad = q
 
     def _build_session(self, task: Task, control: ControlSettings, learner: LearnerSettings,
-                       session: Session | None = None) -> None:
+                       session: Session | None = None, plan: SessionPlan | None = None) -> None:
         """Install ``session`` (default: a new one on the current backend) with a fresh
         simulated user, history and recording."""
         self.session = session if session is not None else Session(
@@ -161,14 +161,13 @@ class ControlLoop:
             self.recorder = None
         if self.config.record_dir is not None:
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            folder = self._record_folder(stamp)
+            folder = self._record_folder(stamp, plan)
             self.recorder = Recorder(folder, task.joints, clock=self.clock)
 
-    def _record_folder(self, stamp: str) -> Path:
+    def _record_folder(self, stamp: str, plan: SessionPlan | None) -> Path:
         """``<record_dir>/<participant>/<session>-<time>`` for a plan, else ``session-<time>-NN``."""
         assert self.config.record_dir is not None
-        plan = self.plan
-        if plan is not None and plan.state == "running":
+        if plan is not None:
             return Path(self.config.record_dir) / plan.participant / f"{plan.session}-{stamp}"
         return Path(self.config.record_dir) / f"session-{stamp}-{self._session_count:02d}"
 
@@ -460,16 +459,17 @@ class ControlLoop:
         fresh), recorded under the participant's folder, TPC training for
         ``train_circuits`` then DPCC, stopping after the last assisted circuit."""
         task = load_task(plan.task)  # a bad name: nothing changed
-        self.plan = plan.with_(state="running", circuits_done=0, folder=None)
+        starting = plan.with_(state="running", circuits_done=0, folder=None)
         self._place_sim_arm(task)
         s = self.session
         train = plan.protocol.train_circuits
         mode: Mode = "tpc" if train > 0 else "dpcc"
-        self._build_session(task, s.control.replace(mode=mode, k=self._default_k(task)), s.learner_settings)
+        self._build_session(task, s.control.replace(mode=mode, k=self._default_k(task)), s.learner_settings,
+                            plan=starting)
         self.auto_dpcc_after = train if train > 0 else None
         self.running = True
-        folder = None if self.recorder is None else str(self.recorder.folder)
-        self.plan = self.plan.with_(folder=folder)
+        # One assignment: readers on other threads see the old plan or the whole new one.
+        self.plan = starting.with_(folder=None if self.recorder is None else str(self.recorder.folder))
         self.session.events.append(SessionEvent("settings", self.clock.now(), self.session.step_index,
                                                 "protocol start", self.plan.to_dict()))
         return self.plan
