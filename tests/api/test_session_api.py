@@ -38,6 +38,8 @@ def test_a_short_protocol_runs_training_then_assisted_then_stops(client: Any, lo
     circuits = loop.snapshot.circuits
     assert [(c["phase"], c["mode"]) for c in circuits] == [("tpc", "tpc"), ("dpcc", "dpcc")]
     assert circuits[0]["k"] == pytest.approx(0.025) and circuits[1]["k"] == pytest.approx(0.05)
+    api = client.get("/api/circuits").json()["circuits"]
+    assert [(c["mode"], c["k"]) for c in api] == [("tpc", pytest.approx(0.025)), ("dpcc", pytest.approx(0.05))]
     assert (folder / "steps.csv").is_file()
 
 

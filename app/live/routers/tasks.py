@@ -77,5 +77,8 @@ def reset_task(loop: LoopDep) -> TaskRead:
 
 @router.get("/circuits")
 def get_circuits(loop: LoopDep) -> CircuitsRead:
-    circuits = circuits_so_far(loop)
-    return CircuitsRead(circuits=jsonable([c.to_dict() for c in circuits]), phases=phase_summary(circuits))
+    """Every circuit so far, each with the settings it ended with (k, mode, gamma), and Table I per phase."""
+    circuits, settings = loop.call(lambda: (list(loop.session.task.circuits), list(loop.circuit_settings)),
+                                   LOOP_CALL_TIMEOUT_S)
+    rows = [{**c.to_dict(), **(settings[c.index] if c.index < len(settings) else {})} for c in circuits]
+    return CircuitsRead(circuits=jsonable(rows), phases=phase_summary(circuits))
