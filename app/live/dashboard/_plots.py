@@ -272,7 +272,7 @@ class JointSpaceChart:
         series = [_line("joint bounds", COLORS["bounds"], 2), _line("joint bounds (bottom)", COLORS["bounds"], 2)]
         if self.kind == "waypoints":  # each waypoint's number beside it, as in the 3-D view
             r_rad = self._marker_px(float(self.layout["tolerance_rad"])) / 2 / self.frame.px_per_rad
-            pitch = 2.4 / self.frame.px_per_rad
+            pitch = 3.0 / self.frame.px_per_rad
             xs, ys = [], []
             for name, c in self.layout["waypoints"].items():
                 cy = float(c[1]) if len(c) > 1 else 0.0
@@ -280,7 +280,7 @@ class JointSpaceChart:
                 xs.append(dx)
                 ys.append(dy)
             layers.append((np.concatenate(xs), np.concatenate(ys)))
-            series.append(_scatter("waypoint numbers", COLORS["waypoint"], 2.6, fill=COLORS["waypoint"], width=0))
+            series.append(_scatter("waypoint numbers", COLORS["waypoint"], 3.0, fill=COLORS["waypoint"], width=0))
         if self.kind == "maze":
             left, right = corridor_walls(np.asarray(self.layout["centerline"]), float(self.layout["half_width_rad"]))
             self.walls = (left, right)
