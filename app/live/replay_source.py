@@ -29,8 +29,10 @@ from typing import Any
 import numpy as np
 
 from app.arms.config import load_arm_config
+from app.control.settings import CONTROL_FIELDS
 from app.core.clock import Clock, RealClock
 from app.experiment.recorded import RecordedSession, circuit_settings, read_recorded, settings_at
+from app.learning.settings import LEARNER_FIELDS
 from app.live.publisher import Snapshot
 from app.live.scheduler import LoopTiming
 from app.tasks import Task, load_task
@@ -41,8 +43,7 @@ REPLAY_SPEEDS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 """Speeds the dashboard offers (any positive speed is accepted)."""
 _TASK_COPY_EVERY = 1800
 """Steps between kept copies of the replayed task (a minute at 30 Hz)."""
-_CONTROL_KEYS = ("mode", "k", "rate_hz", "user_speed_rad_s", "hold_after_toggle_s", "deadband",
-                 "automation_speed_cap_rad_s")
+_CONTROL_KEYS = CONTROL_FIELDS.names
 
 
 @dataclass(frozen=True)
@@ -238,8 +239,7 @@ class ReplaySource:
         control = {k: settings[k] for k in _CONTROL_KEYS if k in settings}
         control["mode"] = str(self.mode[i])
         control.setdefault("rate_hz", self.rate_hz)
-        learner = {("lambda_" if k == "lambda" else k): settings[k] for k in ("gamma", "lambda", "alpha", "learning")
-                   if k in settings}
+        learner = {f.name: settings[f.public_name] for f in LEARNER_FIELDS if f.public_name in settings}
         task = self._task_at(i)
         k_rms = max(1, min(i + 1, int(10 * self.rate_hz)))
         rms = np.sqrt((self._td_sq_cum[i + 1] - self._td_sq_cum[i + 1 - k_rms]) / k_rms)

@@ -98,8 +98,8 @@ class SettingsRead(BaseModel):
     input_timeout_s: float
 
 
-_CONTROL = {"mode", "k", "user_speed_rad_s", "hold_after_toggle_s", "deadband", "automation_speed_cap_rad_s", "rate_hz"}
-_LEARNER = {"gamma", "lambda_", "alpha", "learning"}
+_CONTROL = frozenset(CONTROL_FIELDS.names)
+_LEARNER = frozenset(LEARNER_FIELDS.names)
 
 
 def read_settings(loop: ControlLoop) -> dict[str, Any]:
