@@ -28,7 +28,8 @@ import numpy as np
 
 from app.control.settings import ControlSettings
 
-__all__ = ["UserInput", "ControllerState", "StepInfo", "control_step", "dpcc_velocity"]
+__all__ = ["UserInput", "ControllerState", "StepInfo", "control_step", "dpcc_velocity", "user_signal",
+           "automation_open"]
 
 
 class UserInput(NamedTuple):
@@ -63,6 +64,27 @@ def dpcc_velocity(prediction: np.ndarray, angles: np.ndarray, rate_hz: float, k:
     return (prediction - angles) * (rate_hz * k)
 
 
+def user_signal(user: UserInput, settings: ControlSettings) -> float:
+    """The signal as used: non-finite -> 0, clipped to [-1, 1], the deadband -> 0."""
+    u = float(user.signal)
+    if not math.isfinite(u):
+        u = 0.0
+    u = min(1.0, max(-1.0, u))
+    return 0.0 if abs(u) <= settings.deadband else u
+
+
+def automation_open(moving: bool, state: ControllerState, settings: ControlSettings, t_s: float, n: int) -> bool:
+    """The paper's rules for automation: only in DPCC mode, only while the user moves the
+    attended joint, only with another joint to move, and not within ``hold_after_toggle_s``
+    of a toggle. Every assistance strategy passes the same gate."""
+    return (
+        settings.mode == "dpcc"
+        and moving
+        and n > 1
+        and t_s - state.last_toggle_s >= settings.hold_after_toggle_s - 1e-9
+    )
+
+
 def control_step(
     angles_rad: np.ndarray,
     prediction_rad: np.ndarray,
@@ -90,20 +112,10 @@ def control_step(
         new = ControllerState((state.attended + 1) % n, t_s, state.toggles + 1)
         return np.zeros(n), new, StepInfo(True, False, False, 0.0)
 
-    u = float(user.signal)
-    if not math.isfinite(u):
-        u = 0.0
-    u = min(1.0, max(-1.0, u))
-    if abs(u) <= settings.deadband:
-        u = 0.0
+    u = user_signal(user, settings)
     moving = u != 0.0
     att = state.attended
-    engaged = (
-        settings.mode == "dpcc"
-        and moving
-        and n > 1
-        and t_s - state.last_toggle_s >= settings.hold_after_toggle_s - 1e-9
-    )
+    engaged = automation_open(moving, state, settings, t_s, n)
     if not engaged:
         v = np.zeros(n)
         v[att] = u * settings.user_speed_rad_s

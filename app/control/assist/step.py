@@ -12,13 +12,12 @@ returns. With the ``paper`` strategy the result equals ``control_step``'s bit fo
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from app.control.assist.base import AssistInputs, AssistOutput, idle_output
 from app.control.assist.registry import AssistSelection
-from app.control.controller import ControllerState, StepInfo, UserInput
+from app.control.controller import ControllerState, StepInfo, UserInput, automation_open, user_signal
 from app.control.settings import ControlSettings
 from app.core.signals import AssistSignals
 
@@ -47,23 +46,12 @@ def assist_step(
         new = ControllerState((state.attended + 1) % n, t_s, state.toggles + 1)
         return v, new, StepInfo(True, False, False, 0.0), idle_output(angles_rad)
 
-    u = float(user.signal)
-    if not math.isfinite(u):
-        u = 0.0
-    u = min(1.0, max(-1.0, u))
-    if abs(u) <= settings.deadband:
-        u = 0.0
+    u = user_signal(user, settings)
     moving = u != 0.0
     v[state.attended] = u * settings.user_speed_rad_s
 
     strategy = assist.strategy
-    engaged = (
-        strategy.drives
-        and settings.mode == "dpcc"
-        and moving
-        and n > 1
-        and t_s - state.last_toggle_s >= settings.hold_after_toggle_s - 1e-9
-    )
+    engaged = strategy.drives and automation_open(moving, state, settings, t_s, n)
     if not engaged:
         return v, state, StepInfo(False, moving, False, u), idle_output(angles_rad)
     out = strategy.step(
