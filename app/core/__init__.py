@@ -5,6 +5,7 @@
   once, and from which validation, API schemas, CLI options and dashboard widgets derive.
 * :mod:`app.core.signals`: types the learning and control layers both use.
 * :mod:`app.core.paths`: output folders checked before any work starts.
+* :mod:`app.core.datafiles`: data files chosen by built-in name or by path (layouts, user profiles).
 
 Layers, lowest first (a module imports only from its own layer or lower ones; the test
 ``tests/test_layers.py`` checks it): ``core``; ``learning``, ``control``, ``tasks``,

@@ -7,13 +7,13 @@ needs no code.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 from collections.abc import Callable
 
 import numpy as np
 
+from app.core.datafiles import read_named_json
 from app.tasks.base import CircuitResult, Task, TaskEvent
 from app.tasks.geometry import Polyline
 from app.tasks.maze import MazeTask
@@ -114,16 +114,7 @@ def task_from_dict(raw: dict[str, Any]) -> Task:
 
 def load_task(name_or_path: str | Path) -> Task:
     """A task from a built-in layout name or a path to a layout JSON file."""
-    p = Path(name_or_path)
-    if p.suffix == ".json" or p.exists():
-        if not p.is_file():
-            raise ValueError(f"no layout file at {p}")
-    else:
-        p = LAYOUTS_DIR / f"{name_or_path}.json"
-        if not p.is_file():
-            raise ValueError(f"unknown task {str(name_or_path)!r}; built-in layouts: {available_layouts()} (or give a .json path)")
-    try:
-        raw = json.loads(p.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"layout {p} is not valid JSON: {e}") from None
+    _, raw = read_named_json(
+        name_or_path, LAYOUTS_DIR, what="layout",
+        unknown=lambda: f"unknown task {str(name_or_path)!r}; built-in layouts: {available_layouts()} (or give a .json path)")
     return task_from_dict(raw)

@@ -16,13 +16,14 @@ the field's range; the other fields are the profile's. Documented in
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from app.core.datafiles import read_named_json
 
 __all__ = ["UserModelConfig", "USERS_DIR", "available_profiles", "load_user_profile", "apply_user_params",
            "draw_population", "param_ranges"]
@@ -151,19 +152,9 @@ def apply_user_params(cfg: UserModelConfig, params: dict[str, Any], *, where: st
 
 def load_user_profile(name_or_path: str | Path) -> tuple[str, UserModelConfig]:
     """(profile name, config) from a built-in profile name or a path to a profile JSON."""
-    p = Path(name_or_path)
-    if p.suffix == ".json" or p.exists():
-        if not p.is_file():
-            raise ValueError(f"no user profile file at {p}")
-    else:
-        p = USERS_DIR / f"{name_or_path}.json"
-        if not p.is_file():
-            raise ValueError(f"unknown user profile {str(name_or_path)!r}; built-in: {available_profiles()} "
-                             "(or give a .json path)")
-    try:
-        raw = json.loads(p.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"user profile {p} is not valid JSON: {e}") from None
+    p, raw = read_named_json(
+        name_or_path, USERS_DIR, what="user profile",
+        unknown=lambda: f"unknown user profile {str(name_or_path)!r}; built-in: {available_profiles()} (or give a .json path)")
     if not isinstance(raw, dict) or not isinstance(raw.get("params", {}), dict):
         raise ValueError(f"user profile {p}: expected an object with a 'params' object")
     name = str(raw.get("name", p.stem))
