@@ -30,6 +30,10 @@ def allowance_ticks(sends: list[tuple[float, np.ndarray]], t: float, lag_s: floa
     return 2.0 + (max(recent) if recent else 0.0) * lag_s / TICK
 
 
+DRIVE_S = 8.0
+"""How long the simulated user drives the emulated arm."""
+
+
 @pytest.mark.slow
 def test_session_drives_the_emulated_dynamixel_bus() -> None:
     start = start_ticks(CFG, load_task("waypoints"))
@@ -42,7 +46,9 @@ def test_session_drives_the_emulated_dynamixel_bus() -> None:
         try:
             loop.call(lambda: loop.session.set_control(loop.session.control.replace(mode="dpcc")))
             samples = []
-            t_end = time.monotonic() + 5.0
+            # 8 s: the simulated user first holds the start waypoint for 3 s, then reacts and
+            # drives the elbow 0.1 rad about 4.1 s in (seed 0, measured headless).
+            t_end = time.monotonic() + DRIVE_S
             while time.monotonic() < t_end:
                 time.sleep(0.1)
                 snap = loop.snapshot
