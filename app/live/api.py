@@ -58,7 +58,7 @@ async def _validation_error(request: Request, exc: RequestValidationError) -> JS
 
 async def _settings_error(request: Request, exc: SettingsError) -> JSONResponse:
     return JSONResponse(status_code=422, content={
-        "detail": [{"loc": ["body", exc.field], "msg": f"{exc.field}: {exc.message}", "type": "value_error"}]})
+        "detail": [{"loc": ["body", *exc.field.split(".")], "msg": f"{exc.field}: {exc.message}", "type": "value_error"}]})
 
 
 async def _loop_timeout(request: Request, exc: TimeoutError) -> JSONResponse:

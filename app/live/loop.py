@@ -150,7 +150,7 @@ class ControlLoop:
         """Install ``session`` (default: a new one on the current backend) with a fresh
         simulated user, history and recording."""
         self.session = session if session is not None else Session(
-            self.backend, task, self.clock, control=control, learner=learner)
+            self.backend, task, self.clock, control=control, learner=learner, assist=self.config.assist)
         self.user = SimulatedUser(task, control.rate_hz, UserModelConfig(seed=self.config.seed + self._session_count))
         self._session_count += 1
         self.publisher.new_session(control.rate_hz, len(task.joints))
@@ -167,7 +167,7 @@ class ControlLoop:
             lrn = {("lambda" if k == "lambda_" else k): v for k, v in self.session.learner_settings.to_dict().items()}
             self.recorder.event(SessionEvent("settings", self.clock.now(), self.session.step_index, "start", {
                 "task": task.name, "task_kind": task.kind, "arm": self.arm_config.name,
-                **self.session.control.to_dict(), **lrn}))
+                **self.session.control.to_dict(), **lrn, "assist": self.session.assist.selection.to_dict()}))
 
     def _record_folder(self, stamp: str, plan: SessionPlan | None) -> Path:
         """``<record_dir>/<participant>/<session>-<time>`` for a plan, else ``session-<time>-NN``."""

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.control.assist import AssistSelection, select_assist
+
 __all__ = ["LoopConfig"]
 
 
@@ -42,3 +44,8 @@ class LoopConfig:
     """LSL stream name (None: the first stream of type EMG)."""
     emg_toggle: str = "site"
     """``site`` (a third EMG site toggles) or ``cocontraction`` (both sites at once)."""
+    assist: AssistSelection = field(default_factory=select_assist)
+    """The assistance strategy of the DPCC mode (validated: :func:`select_assist`); default
+    ``paper``, the reproduction. Every session the loop builds (a task change, a clinician's
+    plan) starts with it; ``PATCH /api/settings {"assist": ...}`` replaces it here and in
+    the running session, so a change outlives the session it was made in."""

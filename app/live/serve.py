@@ -41,6 +41,7 @@ from app.live.serve_options import (
     add_serve_arguments,
     checkpoint_path,
     loop_config,
+    validate_assist_args,
     validate_network_args,
     validate_output_paths,
 )
@@ -89,7 +90,7 @@ def run_serve(args: argparse.Namespace) -> int:
     (``os._exit``) once the orderly stop is done; after a signal the supervisor's
     deadline (10 s) also covers the interpreter's exit after this returns.
     """
-    problem = validate_network_args(args) or validate_output_paths(args)
+    problem = validate_network_args(args) or validate_output_paths(args) or validate_assist_args(args)
     if problem:
         return _error(problem)
     supervisor = Supervisor()

@@ -14,8 +14,8 @@ import socket
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_serve_arguments", "backend_options", "checkpoint_path", "loop_config", "validate_network_args",
-           "validate_output_paths"]
+__all__ = ["add_serve_arguments", "assist_selection", "backend_options", "checkpoint_path", "loop_config", "validate_assist_args",
+           "validate_network_args", "validate_output_paths"]
 
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1",
@@ -66,6 +66,14 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="play a recorded session (runs/sessions/...) in the dashboard with a time slider, "
                              "play/pause and speed; no arm is connected and the API is read-only")
     parser.add_argument("--seed", type=int, default=0)
+    from app.control.assist import assist_names
+
+    parser.add_argument("--assist", default="paper", metavar="NAME",
+                        help=f"assistance of the DPCC mode, one of {', '.join(assist_names())} (default paper: "
+                             "the paper's Eq. 1, the reproduction); changeable live (PATCH /api/settings, the "
+                             "dashboard); see `python -m app experiment --list-assists`")
+    parser.add_argument("--assist-param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a parameter of --assist (repeatable; names and ranges in --list-assists)")
 
 
 _HOST_LABEL = re.compile(r"^(?!-)[a-z0-9-]{1,63}(?<!-)$", re.IGNORECASE)
@@ -129,6 +137,28 @@ def validate_output_paths(args: argparse.Namespace) -> str | None:
     return None if ckpt is None else check_output_file(ckpt, "--checkpoint")
 
 
+def assist_selection(args: argparse.Namespace) -> Any:
+    """``--assist`` and ``--assist-param`` as a validated selection; ValueError naming the
+    option and what is wrong (the messages of :func:`~app.control.assist.select_assist`)."""
+    from app.control.assist import parse_assignments, select_assist
+
+    params = parse_assignments(getattr(args, "assist_param", None))
+    try:
+        return select_assist(getattr(args, "assist", "paper"), params)
+    except ValueError as e:
+        raise ValueError(f"--assist: {e}") from None
+
+
+def validate_assist_args(args: argparse.Namespace) -> str | None:
+    """The problem with ``--assist``/``--assist-param`` as one line (None: a valid selection).
+    Runs before anything starts, like the network and path checks."""
+    try:
+        assist_selection(args)
+    except ValueError as e:
+        return str(e)
+    return None
+
+
 def backend_options(items: list[str]) -> dict[str, Any]:
     """``KEY=VALUE`` strings to backend options (ints, floats and true/false converted)."""
     out: dict[str, Any] = {}
@@ -164,5 +194,5 @@ def loop_config(args: argparse.Namespace) -> Any:
         emg_calibration=args.emg_calibration, emg_stream=args.emg_stream, emg_toggle=args.emg_toggle,
         task=args.task, rate_hz=args.rate_hz, input_source=args.input_source,
         auto_dpcc_after=None if n < 0 else n, record_dir=record, checkpoint_path=checkpoint_path(args),
-        checkpoint_every_s=args.checkpoint_every_s, seed=args.seed,
+        checkpoint_every_s=args.checkpoint_every_s, seed=args.seed, assist=assist_selection(args),
     )

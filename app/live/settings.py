@@ -4,15 +4,30 @@
 field (types, ranges, enums, finiteness; unknown fields refused), builds the new
 immutable settings objects off the loop thread, and swaps them in on the loop
 thread between two steps. Either every field changes or none does.
+
+The assistance strategy is a setting too: ``assist`` names a strategy or alias
+(:func:`~app.control.assist.assist_names`) and ``assist_params`` its parameters.
+Choosing ``assist`` starts from that name's parameters (its defaults, an alias's
+overrides) with ``assist_params`` on top; ``assist_params`` alone changes the
+current strategy's parameters and keeps the others. Both go through
+:func:`~app.control.assist.select_assist` (the one validation path, shared with the
+CLI); a refusal names the field (``assist`` or ``assist_params.<name>``, from the
+strategy's field table :func:`~app.control.assist.fields.assist_fields`). The new
+selection replaces the loop's (``LoopConfig.assist``: later sessions keep it) and the
+session's (``Session.set_assist``) together, and is noted in full (name, strategy,
+parameters) under ``assist`` in the settings event.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from app.control.assist import AssistSelection, assist_names, select_assist
+from app.control.assist.fields import assist_catalogue, culprit
 from app.control.settings import CONTROL_FIELDS, Mode
 from app.core.fields import FieldSpec
 from app.learning.settings import LEARNER_FIELDS
@@ -48,6 +63,16 @@ def _i(name: str) -> Any:
     return Field(None, **INPUT_FIELDS[name].pydantic())
 
 
+def _assist_params_doc() -> str:
+    """Each strategy's parameters and ranges, from their field tables (for the schema)."""
+    parts = []
+    for name, entry in assist_catalogue().items():
+        params = ", ".join(f"{p} {d['range']}" for p, d in entry["params"].items()) or "none"
+        parts.append(f"{name}: {params}")
+    return ("parameters of the assistance (of `assist` if given, else of the current one); "
+            "GET /api/settings/assists lists them with defaults and docs. " + "; ".join(parts))
+
+
 class SettingsUpdate(BaseModel):
     """A partial settings change; omitted fields stay as they are (ranges: :data:`SETTINGS_FIELDS`)."""
 
@@ -66,6 +91,10 @@ class SettingsUpdate(BaseModel):
     rate_hz: float | None = _c("rate_hz")
     input_source: InputSource | None = _i("input_source")
     input_timeout_s: float | None = _i("input_timeout_s")
+    assist: str | None = Field(None, max_length=64, json_schema_extra={"enum": assist_names()},
+                               description="assistance strategy of the DPCC mode (or an alias); starts from "
+                                           "its default parameters")
+    assist_params: dict[str, float] | None = Field(None, description=_assist_params_doc())
 
     @field_validator("gamma")
     @classmethod
@@ -96,6 +125,12 @@ class SettingsRead(BaseModel):
     rate_hz: float
     input_source: str
     input_timeout_s: float
+    assist: str
+    """The assistance as chosen (a strategy or an alias)."""
+    assist_strategy: str
+    """The strategy it runs."""
+    assist_params: dict[str, float]
+    """All of the strategy's parameters in force."""
 
 
 _CONTROL = frozenset(CONTROL_FIELDS.names)
@@ -111,7 +146,26 @@ def read_settings(loop: ControlLoop) -> dict[str, Any]:
         user_speed_rad_s=c.user_speed_rad_s, hold_after_toggle_s=c.hold_after_toggle_s, deadband=c.deadband,
         automation_speed_cap_rad_s=c.automation_speed_cap_rad_s, rate_hz=c.rate_hz,
         input_source=loop.input_source, input_timeout_s=loop.input_timeout_s,
+        assist=s.assist.selection.name, assist_strategy=s.assist.selection.strategy_name,
+        assist_params=s.assist.selection.params.to_dict(),
     ).model_dump(by_alias=True)
+
+
+def _new_assist(current: AssistSelection, changes: dict[str, Any]) -> AssistSelection | None:
+    """The selection ``changes`` ask for (None: they do not touch the assistance);
+    SettingsError naming the field if :func:`select_assist` refuses it."""
+    if "assist" not in changes and "assist_params" not in changes:
+        return None
+    given = dict(changes.get("assist_params") or {})
+    if "assist" in changes:
+        name, params = changes["assist"], given
+    else:
+        name, params = current.name, {**current.params.to_dict(), **given}
+    try:
+        return select_assist(name, params)
+    except ValueError as e:
+        raise SettingsError(culprit(name, given) if "assist" in changes or given else "assist_params",
+                            str(e)) from None
 
 
 def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -> dict[str, Any]:
@@ -129,6 +183,7 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
 
     def swap() -> dict[str, Any]:
         s = loop.session
+        new_assist = _new_assist(s.assist.selection, changes)
         ctrl = {k: v for k, v in changes.items() if k in _CONTROL}
         lrn = {k: v for k, v in changes.items() if k in _LEARNER}
         try:
@@ -167,11 +222,16 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
             loop.release_input(loop.input_source)
         if "input_timeout_s" in changes:
             loop.input_timeout_s = float(changes["input_timeout_s"])
+        if new_assist is not None:
+            loop.config = replace(loop.config, assist=new_assist)  # later sessions start with it
+            s.set_assist(new_assist)
         if changes:
             from app.session.session import SessionEvent
 
-            s.events.append(SessionEvent("settings", loop.clock.now(), s.step_index, "update",
-                                         {k if k != "lambda_" else "lambda": v for k, v in changes.items()}))
+            data = {k if k != "lambda_" else "lambda": v for k, v in changes.items() if k != "assist_params"}
+            if new_assist is not None:
+                data["assist"] = new_assist.to_dict()
+            s.events.append(SessionEvent("settings", loop.clock.now(), s.step_index, "update", data))
         return read_settings(loop)
 
     return loop.call(swap)
