@@ -6,6 +6,11 @@ other threads (API, dashboard) take :attr:`SnapshotPublisher.snapshot` (an immut
 of the recent history (:meth:`SnapshotPublisher.history`). The costlier parts (RMS TD
 error over 10 s, loop timing percentiles, circuit dicts) are refreshed a few times a
 second or when they change, not every tick.
+
+What the assistance is doing is part of every snapshot (:class:`AssistView`): the
+strategy in force and, per task joint, how strongly it assists now, its confidence,
+the horizon in use and where it is taking the joint, so the dashboard's assistance
+panel, ghost arm and joint-space marker read snapshots only.
 """
 
 from __future__ import annotations
@@ -20,7 +25,67 @@ import numpy as np
 from app.live.scheduler import LoopTiming
 from app.session.session import Session, StepRecord
 
-__all__ = ["Snapshot", "History", "SnapshotPublisher"]
+__all__ = ["AssistView", "Snapshot", "History", "SnapshotPublisher", "assist_view"]
+
+
+@dataclass(frozen=True)
+class AssistView:
+    """The assistance at one moment, per task joint (immutable; JSON under ``assist``).
+
+    The attended joint is the user's: strength and confidence 0, target its angle.
+    """
+
+    name: str
+    """As chosen (a strategy or an alias)."""
+    strategy: str
+    params: dict[str, float]
+    strength: tuple[float, ...]
+    """How strongly each joint is assisted this step, 0 (plain TPC) to 1. ``paper``: 1 for
+    the unattended joints while DPCC is engaged (Eq. 1 applies in full), else 0."""
+    confidence: tuple[float, ...] | None
+    """The strategy's confidence per joint, 0 to 1 (None: the strategy has none, e.g.
+    ``paper``, which always trusts its prediction, or ``none``)."""
+    horizon_steps: tuple[float, ...]
+    """Horizon in use per joint (``paper``: its GVFs' ``1 / (1 - gamma)``; 0: not assisting)."""
+    horizon_s: tuple[float, ...]
+    """The same in seconds at the loop's rate."""
+    target_rad: tuple[float, ...] | None
+    """Where the strategy takes each joint (None: it reports none; ``paper`` heads for the
+    raw prediction)."""
+    ghost_rad: tuple[float, ...]
+    """Where the dashboard draws each joint's future (the ghost arm, the joint-space
+    marker): the strategy's target where it assists now (strength > 0), else the raw
+    prediction."""
+
+
+def assist_view(s: Session, rec: StepRecord | None) -> AssistView:
+    """What ``s``'s assistance did in step ``rec`` (None: before the first step)."""
+    sel = s.assist.selection
+    n = len(s.joints)
+    pred = np.asarray(s.prediction, dtype=np.float64)
+    rate_hz = s.control.rate_hz
+    # Engaged: DPCC, the gate open (the user moves, no toggle hold), no fault this step.
+    engaged = rec is not None and rec.dpcc_engaged and rec.fault is None
+    out = s.assist.output if engaged else None
+    has_confidence = sel.strategy.drives and sel.strategy_name != "paper"
+    if out is None:  # not assisting now, or paper (its own fast step reports nothing)
+        gamma = np.broadcast_to(np.asarray(s.learner_settings.gamma, dtype=np.float64), (n,))
+        paper = engaged and sel.strategy_name == "paper"
+        strength = np.where(np.arange(n) == s.state.attended, 0.0, 1.0) if paper else np.zeros(n)
+        horizon = np.where(strength > 0, 1.0 / (1.0 - gamma), 0.0)
+        confidence = tuple(0.0 for _ in range(n)) if has_confidence else None
+        target, ghost = None, pred
+    else:
+        strength = np.asarray(out.strength, dtype=np.float64)
+        horizon = np.asarray(out.horizon_steps, dtype=np.float64)
+        confidence = tuple(float(x) for x in out.confidence) if has_confidence else None
+        target = tuple(float(x) for x in out.target_rad)
+        ghost = np.where(strength > 0, np.asarray(out.target_rad, dtype=np.float64), pred)
+    return AssistView(
+        name=sel.name, strategy=sel.strategy_name, params=sel.params.to_dict(),
+        strength=tuple(float(x) for x in strength), confidence=confidence,
+        horizon_steps=tuple(float(x) for x in horizon), horizon_s=tuple(float(x) / rate_hz for x in horizon),
+        target_rad=target, ghost_rad=tuple(float(x) for x in ghost))
 
 
 @dataclass(frozen=True)
@@ -57,6 +122,8 @@ class Snapshot:
     auto_dpcc_after: int | None
     plan: dict[str, Any] | None = None
     """The clinician's session plan (:class:`app.live.protocol.SessionPlan` as a dict), if any."""
+    assist: AssistView | None = None
+    """What the assistance is doing (None: not known, e.g. a replay of an older recording)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -196,6 +263,7 @@ class SnapshotPublisher:
             recording=recording,
             auto_dpcc_after=auto_dpcc_after,
             plan=plan,
+            assist=assist_view(s, rec),
         )
         self._snapshot = snap
         return snap
