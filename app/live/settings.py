@@ -73,6 +73,10 @@ def _assist_params_doc() -> str:
             "GET /api/settings/assists lists them with defaults and docs. " + "; ".join(parts))
 
 
+_ASSIST_ENUM: dict[str, Any] = {"enum": assist_names()}
+"""The names ``assist`` takes, for the schema (``select_assist`` is what refuses others)."""
+
+
 class SettingsUpdate(BaseModel):
     """A partial settings change; omitted fields stay as they are (ranges: :data:`SETTINGS_FIELDS`)."""
 
@@ -91,7 +95,7 @@ class SettingsUpdate(BaseModel):
     rate_hz: float | None = _c("rate_hz")
     input_source: InputSource | None = _i("input_source")
     input_timeout_s: float | None = _i("input_timeout_s")
-    assist: str | None = Field(None, max_length=64, json_schema_extra={"enum": assist_names()},
+    assist: str | None = Field(None, max_length=64, json_schema_extra=_ASSIST_ENUM,
                                description="assistance strategy of the DPCC mode (or an alias); starts from "
                                            "its default parameters")
     assist_params: dict[str, float] | None = Field(None, description=_assist_params_doc())
