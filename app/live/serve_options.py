@@ -14,8 +14,8 @@ import socket
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_serve_arguments", "assist_selection", "backend_options", "checkpoint_path", "loop_config", "validate_assist_args",
-           "validate_network_args", "validate_output_paths"]
+__all__ = ["add_serve_arguments", "assist_selection", "backend_options", "checkpoint_path", "loop_config",
+           "validate_assist_args", "validate_network_args", "validate_output_paths"]
 
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1",
@@ -66,12 +66,12 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="play a recorded session (runs/sessions/...) in the dashboard with a time slider, "
                              "play/pause and speed; no arm is connected and the API is read-only")
     parser.add_argument("--seed", type=int, default=0)
-    from app.control.assist import assist_names
-
+    # (The names are not listed here: that needs the strategies, and this parser is built
+    # for every command without numpy; the one check is validate_assist_args.)
     parser.add_argument("--assist", default="paper", metavar="NAME",
-                        help=f"assistance of the DPCC mode, one of {', '.join(assist_names())} (default paper: "
-                             "the paper's Eq. 1, the reproduction); changeable live (PATCH /api/settings, the "
-                             "dashboard); see `python -m app experiment --list-assists`")
+                        help="assistance of the DPCC mode (default paper: the paper's Eq. 1, the reproduction); "
+                             "the names and their parameters: `python -m app experiment --list-assists`; "
+                             "changeable live (PATCH /api/settings, the dashboard)")
     parser.add_argument("--assist-param", action="append", default=[], metavar="NAME=VALUE",
                         help="a parameter of --assist (repeatable; names and ranges in --list-assists)")
 

@@ -1,8 +1,8 @@
 """The dashboard's settings widgets, kept in step with the loop.
 
 Every change a user makes goes through :func:`app.live.settings.apply_settings`
-(the one validated path, shared with the HTTP API). Choices (mode, input source,
-learning, task) apply at once; a refused one is shown and the widget goes back to
+(the one validated path, shared with the HTTP API). Choices (mode, assistance, input
+source, learning, task) apply at once; a refused one is shown and the widget goes back to
 the loop's value. Numeric settings are typed and apply when committed (Enter or a
 pause), exactly as typed, or are refused with the reason next to the field, which
 keeps the typed text (:mod:`._fields`). Settings changed elsewhere (the
@@ -35,6 +35,7 @@ from app.live.loop import ControlLoop
 from app.live.settings import SETTINGS_FIELDS, SettingsError, apply_settings, read_settings
 from app.tasks import available_layouts
 
+from ._assist_panel import AssistControls
 from ._fields import TypedField
 
 __all__ = ["Controls", "describe_error"]
@@ -73,7 +74,7 @@ def describe_error(e: BaseException) -> str:
 
 
 class Controls:
-    """Mode, k, gamma, learning, input source, task and run controls."""
+    """Mode, assistance, k, gamma, learning, input source, task and run controls."""
 
     def __init__(self, gui: viser.GuiApi, loop: ControlLoop) -> None:
         self.loop = loop
@@ -89,6 +90,8 @@ class Controls:
         self.mode = gui.add_dropdown("Control mode", CONTROL_FIELDS["mode"].choices or (), initial_value=s["mode"],
                                      hint="TPC: the user moves one joint at a time. DPCC: joints the user is "
                                           "not moving follow the learned predictions (Eq. 1).")
+        # The assistance DPCC uses, and its parameters (:mod:`._assist_panel`).
+        self.assist = AssistControls(gui, loop, self.show_error)
         self._commit_lock = threading.Lock()
         self.typed: dict[str, TypedField] = {}
         self._add_typed(gui, s, "k", "DPCC gain k", "Eq. 1 gain: the fraction of the way to the prediction per step.")
@@ -248,6 +251,7 @@ class Controls:
             if self.emg_status.content != text:
                 self.emg_status.content = text
         s = read_settings(self.loop)
+        self.assist.sync(s)
         for field in self.typed.values():
             field.sync(s, _USER_QUIET_S)
         now = time.monotonic()

@@ -33,6 +33,7 @@ from app.live.loop import ControlLoop, Snapshot
 from app.live.viser_guard import harden_viser
 
 from app.live import session_service
+from ._assist_panel import AssistPanel, ghost_rad
 from ._controls import Controls
 from ._session_panel import SessionPanel, reset_fault
 from ._plots import JointSpaceChart, TraceCharts
@@ -159,6 +160,7 @@ class Dashboard:
         gui.main_panel.dock_right()
         gui.main_panel.set_width(350)
         self.status = gui.add_html(status_html(snap), order=0)
+        self.assist_panel = AssistPanel(gui, order=0.05)  # what the assistance does now, per joint
         replay = replay_source(self.loop)  # serve --replay: replay controls instead of settings
         self._replay = replay
         if replay is None:
@@ -271,7 +273,7 @@ class Dashboard:
         now = time.monotonic()
         if snap.step != last_step:
             with server.atomic():
-                self.scene.set_pose(snap.angles_all_rad, snap.prediction_rad, snap.angles_rad, snap.task,
+                self.scene.set_pose(snap.angles_all_rad, ghost_rad(snap), snap.angles_rad, snap.task,
                                     attended=snap.attended)
         if now >= due["trace"] and snap.t_s != self._traced_t_s:  # (a loop not ticking: nothing new)
             due["trace"] = now + 1.0 / self.trace_hz
@@ -285,7 +287,7 @@ class Dashboard:
                 self.scene.set_trail(self._path, self.scene.urdf_cfg(snap.angles_all_rad))
         if now >= due["space"]:
             due["space"] = now + 2.0 / self.update_hz
-            self.joint_space.update(np.asarray(snap.angles_rad), np.asarray(snap.prediction_rad),
+            self.joint_space.update(np.asarray(snap.angles_rad), np.asarray(ghost_rad(snap)),
                                     snap.attended_index, self._path,
                                     touching=bool(snap.task.get("touching", False)), target=snap.task.get("target"))
             title = self.joint_space.title(snap.task, snap.mode)
@@ -298,6 +300,7 @@ class Dashboard:
             if text != self._status_text:
                 self._status_text = text
                 self.status.content = text
+            self.assist_panel.update(snap)
             md = circuits_markdown(snap.circuits, contacts=snap.task.get("kind") == "maze")
             if md != self._circuits_text:
                 self._circuits_text = md

@@ -1,5 +1,10 @@
-"""The 3-D scene: the arm, a translucent ghost arm at the predicted angles, the
-task where it is spatial, and the recent path of the tool tip.
+"""The 3-D scene: the arm, a translucent ghost arm where the task joints are headed,
+the task where it is spatial, and the recent path of the tool tip.
+
+The ghost shows the assistance's target for the joints it assists now, else the raw
+GVF prediction (:func:`._assist_panel.ghost_rad`, from the snapshot): with the
+paper's DPCC the two are the same, with a multi-timescale strategy the ghost is where
+its blend of horizons takes the joint.
 
 Task geometry is laid out in joint space; it is drawn where the tool tip would
 be (forward kinematics of the tip frame, the joints outside the task at their
@@ -171,9 +176,10 @@ class ArmScene:
         q = np.asarray(angles_all_rad, dtype=np.float64)
         return np.where(self._cols >= 0, q[np.maximum(self._cols, 0)], 0.0)
 
-    def ghost_cfg(self, cfg: np.ndarray, prediction_rad: Sequence[float]) -> np.ndarray:
+    def ghost_cfg(self, cfg: np.ndarray, ghost_rad: Sequence[float]) -> np.ndarray:
+        """The arm's configuration ``cfg`` with the task joints at ``ghost_rad``."""
         g = cfg.copy()
-        pred = np.asarray(prediction_rad, dtype=np.float64)
+        pred = np.asarray(ghost_rad, dtype=np.float64)
         if pred.shape == self._task_cols.shape:  # before a task is set: no prediction to show
             g[self._task_cols] = pred
         return g
@@ -186,15 +192,15 @@ class ArmScene:
         return self.kin.tip_positions(Q)
 
     # -- per tick -------------------------------------------------------------------
-    def set_pose(self, angles_all_rad: Sequence[float], prediction_rad: Sequence[float],
+    def set_pose(self, angles_all_rad: Sequence[float], ghost_rad: Sequence[float],
                  angles_rad: Sequence[float], task: Mapping[str, Any], attended: str | None = None) -> None:
-        """Arm, ghost, the attended joint's highlight and task markers for one snapshot
-        (call inside ``server.atomic()``)."""
+        """Arm, ghost (task joints at ``ghost_rad``: where they are headed), the attended
+        joint's highlight and task markers for one snapshot (call inside ``server.atomic()``)."""
         cfg = self.urdf_cfg(angles_all_rad)
         self.highlight(attended)
         self.arm.update(cfg)
         if self._ghost_on:
-            self.ghost.update(self.ghost_cfg(cfg, prediction_rad))
+            self.ghost.update(self.ghost_cfg(cfg, ghost_rad))
         if self._layout is None:
             return
         key = tuple(np.round(np.delete(cfg, self._task_cols), 2))
