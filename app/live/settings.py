@@ -15,7 +15,10 @@ CLI); a refusal names the field (``assist`` or ``assist_params.<name>``, from th
 strategy's field table :func:`~app.control.assist.fields.assist_fields`). The new
 selection replaces the loop's (``LoopConfig.assist``: later sessions keep it) and the
 session's (``Session.set_assist``) together, and is noted in full (name, strategy,
-parameters) under ``assist`` in the settings event.
+parameters) under ``assist`` in the settings event. ``assist_strategy`` is read-only
+(it follows from ``assist``); a PATCH may carry it, so that the body ``GET`` returns can
+be sent back to restore every setting, and it is refused unless it is the strategy
+in force after the change.
 """
 
 from __future__ import annotations
@@ -99,6 +102,10 @@ class SettingsUpdate(BaseModel):
                                description="assistance strategy of the DPCC mode (or an alias); starts from "
                                            "its default parameters")
     assist_params: dict[str, float] | None = Field(None, description=_assist_params_doc())
+    assist_strategy: str | None = Field(None, max_length=64,
+                                        description="read-only (it follows from assist): accepted only if it is "
+                                                    "the strategy in force after the change, so that GET's body "
+                                                    "can be sent back")
 
     @field_validator("gamma")
     @classmethod
@@ -187,7 +194,12 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
 
     def swap() -> dict[str, Any]:
         s = loop.session
+        want_strategy = changes.pop("assist_strategy", None)  # read-only: a check, never a change
         new_assist = _new_assist(s.assist.selection, changes)
+        after = new_assist or s.assist.selection
+        if want_strategy is not None and after.strategy_name != want_strategy:
+            raise SettingsError("assist_strategy", f"is set by assist: {after.name!r} runs "
+                                                   f"{after.strategy_name!r}, not {want_strategy!r}")
         ctrl = {k: v for k, v in changes.items() if k in _CONTROL}
         lrn = {k: v for k, v in changes.items() if k in _LEARNER}
         try:

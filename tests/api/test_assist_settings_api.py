@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from app.control.assist import ASSISTS, assist_names
+from app.control.assist import ASSISTS, assist_names, select_assist
 from app.control.assist.base import param_table
 
 
@@ -50,6 +50,15 @@ def test_a_good_change_takes_effect_at_the_next_step(client: Any, loop: Any, ste
                                                                   "params": sel.params.to_dict()}}
 
 
+def test_the_body_get_returns_can_be_sent_back(client: Any, loop: Any) -> None:
+    saved = client.patch("/api/settings", json={"assist": "recommended", "assist_params": {"gain": 2.0},
+                                                "k": 0.2}).json()
+    client.patch("/api/settings", json={"assist": "none", "k": 0.3})
+    r = client.patch("/api/settings", json=saved)  # restore everything, assist_strategy included
+    assert r.status_code == 200, r.text
+    assert r.json() == saved and loop.session.assist.selection == select_assist("recommended", {"gain": 2.0})
+
+
 def test_a_parameter_alone_applies_to_the_current_strategy(client: Any, loop: Any) -> None:
     client.patch("/api/settings", json={"assist": "blend", "assist_params": {"threshold": 0.2}})
     s = client.patch("/api/settings", json={"assist_params": {"gain": 3.0}}).json()
@@ -78,6 +87,8 @@ BAD: list[tuple[dict[str, Any], tuple[str, ...]]] = [
     ({"assist": "bogus", "assist_params": {"gain": 1.0}}, ("assist",)),
     ({"assist_params": {"gain": 1.0}}, ("assist_params", "gain")),  # the current strategy (paper) has none
     ({"assist": "multiscale", "assist_params": {"h_min_steps": 0.5}}, ("assist_params", "h_min_steps")),
+    ({"assist": "recommended", "assist_strategy": "blend"}, ("assist_strategy",)),  # read-only, must agree
+    ({"assist_strategy": "confidence"}, ("assist_strategy",)),  # the current one is paper
 ]
 
 
