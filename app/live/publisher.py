@@ -15,6 +15,7 @@ panel, ghost arm and joint-space marker read snapshots only.
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -22,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from app.control.assist import AssistSelection
 from app.live.scheduler import LoopTiming
 from app.session.session import Session, StepRecord
 
@@ -58,34 +60,49 @@ class AssistView:
     prediction."""
 
 
-def assist_view(s: Session, rec: StepRecord | None) -> AssistView:
-    """What ``s``'s assistance did in step ``rec`` (None: before the first step)."""
+@functools.lru_cache(maxsize=8)
+def _params(sel: AssistSelection) -> dict[str, float]:
+    """A selection's parameters as a dict, built once per selection (it is immutable);
+    readers get copies (:meth:`Snapshot.to_dict`)."""
+    return sel.params.to_dict()
+
+
+def assist_view(s: Session, rec: StepRecord | None, prediction_rad: tuple[float, ...] | None = None) -> AssistView:
+    """What ``s``'s assistance did in step ``rec`` (None: before the first step).
+
+    Plain floats, not numpy: this runs every tick on the loop thread and the vectors are
+    a few joints long (~5 us instead of ~30)."""
     sel = s.assist.selection
     n = len(s.joints)
-    pred = np.asarray(s.prediction, dtype=np.float64)
+    pred = prediction_rad if prediction_rad is not None else tuple(float(x) for x in s.prediction)
     rate_hz = s.control.rate_hz
     # Engaged: DPCC, the gate open (the user moves, no toggle hold), no fault this step.
     engaged = rec is not None and rec.dpcc_engaged and rec.fault is None
     out = s.assist.output if engaged else None
     has_confidence = sel.strategy.drives and sel.strategy_name != "paper"
+    zeros = (0.0,) * n
+    confidence: tuple[float, ...] | None
+    target: tuple[float, ...] | None
     if out is None:  # not assisting now, or paper (its own fast step reports nothing)
-        gamma = np.broadcast_to(np.asarray(s.learner_settings.gamma, dtype=np.float64), (n,))
-        paper = engaged and sel.strategy_name == "paper"
-        strength = np.where(np.arange(n) == s.state.attended, 0.0, 1.0) if paper else np.zeros(n)
-        horizon = np.where(strength > 0, 1.0 / (1.0 - gamma), 0.0)
-        confidence = tuple(0.0 for _ in range(n)) if has_confidence else None
+        if engaged and sel.strategy_name == "paper":
+            att = s.state.attended
+            g = tuple(s.learner_settings.gamma)
+            gamma = g if len(g) == n else g[:1] * n
+            strength = tuple(0.0 if i == att else 1.0 for i in range(n))
+            horizon = tuple(0.0 if i == att else 1.0 / (1.0 - gamma[i]) for i in range(n))
+        else:
+            strength = horizon = zeros
+        confidence = zeros if has_confidence else None
         target, ghost = None, pred
     else:
-        strength = np.asarray(out.strength, dtype=np.float64)
-        horizon = np.asarray(out.horizon_steps, dtype=np.float64)
-        confidence = tuple(float(x) for x in out.confidence) if has_confidence else None
-        target = tuple(float(x) for x in out.target_rad)
-        ghost = np.where(strength > 0, np.asarray(out.target_rad, dtype=np.float64), pred)
+        strength = tuple(out.strength.tolist())
+        horizon = tuple(out.horizon_steps.tolist())
+        confidence = tuple(out.confidence.tolist()) if has_confidence else None
+        target = tuple(out.target_rad.tolist())
+        ghost = tuple(t if st > 0 else p for t, st, p in zip(target, strength, pred, strict=True))
     return AssistView(
-        name=sel.name, strategy=sel.strategy_name, params=sel.params.to_dict(),
-        strength=tuple(float(x) for x in strength), confidence=confidence,
-        horizon_steps=tuple(float(x) for x in horizon), horizon_s=tuple(float(x) / rate_hz for x in horizon),
-        target_rad=target, ghost_rad=tuple(float(x) for x in ghost))
+        name=sel.name, strategy=sel.strategy_name, params=_params(sel), strength=strength, confidence=confidence,
+        horizon_steps=horizon, horizon_s=tuple(h / rate_hz for h in horizon), target_rad=target, ghost_rad=ghost)
 
 
 @dataclass(frozen=True)
@@ -235,6 +252,7 @@ class SnapshotPublisher:
                 plan: dict[str, Any] | None = None) -> Snapshot:
         """Build and publish the snapshot of ``s`` after step ``rec`` (None: before the first)."""
         command = rec.command_rad_s if rec is not None else np.zeros(len(s.joints))
+        prediction = tuple(float(x) for x in s.prediction)
         snap = Snapshot(
             t_s=now_s() if rec is None else rec.t_s,
             step=s.step_index,
@@ -244,7 +262,7 @@ class SnapshotPublisher:
             angles_all_rad=tuple(float(x) for x in s.angles_all),
             task_joints=s.joints,
             angles_rad=tuple(float(x) for x in s.angles),
-            prediction_rad=tuple(float(x) for x in s.prediction),
+            prediction_rad=prediction,
             command_rad_s=tuple(float(x) for x in command),
             attended=s.joints[s.state.attended],
             attended_index=s.state.attended,
@@ -263,7 +281,7 @@ class SnapshotPublisher:
             recording=recording,
             auto_dpcc_after=auto_dpcc_after,
             plan=plan,
-            assist=assist_view(s, rec),
+            assist=assist_view(s, rec, prediction),
         )
         self._snapshot = snap
         return snap
