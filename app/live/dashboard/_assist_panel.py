@@ -220,6 +220,9 @@ class AssistControls:
         self.debounce_s = debounce_s
         self._quiet = threading.local()
         self._lock = threading.Lock()
+        """Serialises applying (the selector and every slider: one change at a time)."""
+        self._build_lock = threading.RLock()
+        """Serialises rebuilding the sliders (a person's choice and the sync's may race)."""
         self._touched_s = -math.inf
         s = read_settings(loop)
         catalogue = assist_catalogue()
@@ -236,15 +239,17 @@ class AssistControls:
 
     def _build(self, name: str, params: dict[str, float]) -> None:
         """(Re)build the sliders for ``name``'s parameters (its field table, read now)."""
-        for sl in self.sliders.values():
-            sl.remove()
-        self.sliders = {}
-        with self.folder:
-            for spec in assist_fields(name):
-                self.sliders[spec.name] = ParamSlider(self.gui, self.loop, spec, float(params[spec.name]),
-                                                      self._lock, debounce_s=self.debounce_s)
-        self.folder.visible = bool(self.sliders)
-        self._built_for = name
+        with self._build_lock:
+            for sl in self.sliders.values():
+                sl.remove()
+            sliders: dict[str, ParamSlider] = {}
+            with self.folder:
+                for spec in assist_fields(name):
+                    sliders[spec.name] = ParamSlider(self.gui, self.loop, spec, float(params[spec.name]),
+                                                     self._lock, debounce_s=self.debounce_s)
+            self.sliders = sliders
+            self.folder.visible = bool(sliders)
+            self._built_for = name
 
     def _set_quietly(self, value: str) -> None:
         self._quiet.active = True
@@ -276,9 +281,10 @@ class AssistControls:
             return
         if self.selector.value != name:
             self._set_quietly(name)
-        if name != self._built_for:
-            self._build(name, settings["assist_params"])
-            return
-        for pname, sl in self.sliders.items():
-            if pname in settings["assist_params"]:
-                sl.show(float(settings["assist_params"][pname]))
+        with self._build_lock:
+            if name != self._built_for:
+                self._build(name, settings["assist_params"])
+                return
+            for pname, sl in self.sliders.items():
+                if pname in settings["assist_params"]:
+                    sl.show(float(settings["assist_params"][pname]))
