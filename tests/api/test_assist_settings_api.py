@@ -40,9 +40,11 @@ def test_a_good_change_takes_effect_at_the_next_step(client: Any, loop: Any, ste
     assert r.status_code == 200, r.text
     sel = loop.session.assist.selection
     assert (sel.name, sel.params.gain, loop.session.control.k) == ("confidence", 2.5, 0.05)
-    # Applied between two steps: no step ran for it, and the next snapshot shows it.
-    assert loop.session.step_index == before
+    # Applied between two steps: no step ran for it; the next step runs the strategy (paper's
+    # own fast step leaves no output, every other strategy's step does) and its snapshot shows it.
+    assert loop.session.step_index == before and loop.session.assist.output is None
     step(1)
+    assert loop.session.step_index == before + 1 and loop.session.assist.output is not None
     snap = client.get("/api/state").json()
     assert snap["assist"]["name"] == "confidence" and snap["assist"]["params"]["gain"] == 2.5
     # The settings event names the whole selection (a report reads the recording alone).
