@@ -6,10 +6,16 @@ other threads (API, dashboard) take :attr:`SnapshotPublisher.snapshot` (an immut
 of the recent history (:meth:`SnapshotPublisher.history`). The costlier parts (RMS TD
 error over 10 s, loop timing percentiles, circuit dicts) are refreshed a few times a
 second or when they change, not every tick.
+
+What the assistance is doing is part of every snapshot (:class:`AssistView`): the
+strategy in force and, per task joint, how strongly it assists now, its confidence,
+the horizon in use and where it is taking the joint, so the dashboard's assistance
+panel, ghost arm and joint-space marker read snapshots only.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -17,10 +23,86 @@ from typing import Any
 
 import numpy as np
 
+from app.control.assist import AssistSelection
 from app.live.scheduler import LoopTiming
 from app.session.session import Session, StepRecord
 
-__all__ = ["Snapshot", "History", "SnapshotPublisher"]
+__all__ = ["AssistView", "Snapshot", "History", "SnapshotPublisher", "assist_view"]
+
+
+@dataclass(frozen=True)
+class AssistView:
+    """The assistance at one moment, per task joint (immutable; JSON under ``assist``).
+
+    The attended joint is the user's: strength and confidence 0, target its angle.
+    """
+
+    name: str
+    """As chosen (a strategy or an alias)."""
+    strategy: str
+    params: dict[str, float]
+    strength: tuple[float, ...]
+    """How strongly each joint is assisted this step, 0 (plain TPC) to 1. ``paper``: 1 for
+    the unattended joints while DPCC is engaged (Eq. 1 applies in full), else 0."""
+    confidence: tuple[float, ...] | None
+    """The strategy's confidence per joint, 0 to 1 (None: the strategy has none, e.g.
+    ``paper``, which always trusts its prediction, or ``none``)."""
+    horizon_steps: tuple[float, ...]
+    """Horizon in use per joint (``paper``: its GVFs' ``1 / (1 - gamma)``; 0: not assisting)."""
+    horizon_s: tuple[float, ...]
+    """The same in seconds at the loop's rate."""
+    target_rad: tuple[float, ...] | None
+    """Where the strategy takes each joint (None: it reports none; ``paper`` heads for the
+    raw prediction)."""
+    ghost_rad: tuple[float, ...]
+    """Where the dashboard draws each joint's future (the ghost arm, the joint-space
+    marker): the strategy's target where it assists now (strength > 0), else the raw
+    prediction."""
+
+
+@functools.lru_cache(maxsize=8)
+def _params(sel: AssistSelection) -> dict[str, float]:
+    """A selection's parameters as a dict, built once per selection (it is immutable);
+    readers get copies (:meth:`Snapshot.to_dict`)."""
+    return sel.params.to_dict()
+
+
+def assist_view(s: Session, rec: StepRecord | None, prediction_rad: tuple[float, ...] | None = None) -> AssistView:
+    """What ``s``'s assistance did in step ``rec`` (None: before the first step).
+
+    Plain floats, not numpy: this runs every tick on the loop thread and the vectors are
+    a few joints long (~5 us instead of ~30)."""
+    sel = s.assist.selection
+    n = len(s.joints)
+    pred = prediction_rad if prediction_rad is not None else tuple(float(x) for x in s.prediction)
+    rate_hz = s.control.rate_hz
+    # Engaged: DPCC, the gate open (the user moves, no toggle hold), no fault this step.
+    engaged = rec is not None and rec.dpcc_engaged and rec.fault is None
+    out = s.assist.output if engaged else None
+    has_confidence = sel.strategy.drives and sel.strategy_name != "paper"
+    zeros = (0.0,) * n
+    confidence: tuple[float, ...] | None
+    target: tuple[float, ...] | None
+    if out is None:  # not assisting now, or paper (its own fast step reports nothing)
+        if engaged and sel.strategy_name == "paper":
+            att = s.state.attended
+            g = tuple(s.learner_settings.gamma)
+            gamma = g if len(g) == n else g[:1] * n
+            strength = tuple(0.0 if i == att else 1.0 for i in range(n))
+            horizon = tuple(0.0 if i == att else 1.0 / (1.0 - gamma[i]) for i in range(n))
+        else:
+            strength = horizon = zeros
+        confidence = zeros if has_confidence else None
+        target, ghost = None, pred
+    else:
+        strength = tuple(out.strength.tolist())
+        horizon = tuple(out.horizon_steps.tolist())
+        confidence = tuple(out.confidence.tolist()) if has_confidence else None
+        target = tuple(out.target_rad.tolist())
+        ghost = tuple(t if st > 0 else p for t, st, p in zip(target, strength, pred, strict=True))
+    return AssistView(
+        name=sel.name, strategy=sel.strategy_name, params=_params(sel), strength=strength, confidence=confidence,
+        horizon_steps=horizon, horizon_s=tuple(h / rate_hz for h in horizon), target_rad=target, ghost_rad=ghost)
 
 
 @dataclass(frozen=True)
@@ -57,6 +139,8 @@ class Snapshot:
     auto_dpcc_after: int | None
     plan: dict[str, Any] | None = None
     """The clinician's session plan (:class:`app.live.protocol.SessionPlan` as a dict), if any."""
+    assist: AssistView | None = None
+    """What the assistance is doing (None: not known, e.g. a replay of an older recording)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -168,6 +252,7 @@ class SnapshotPublisher:
                 plan: dict[str, Any] | None = None) -> Snapshot:
         """Build and publish the snapshot of ``s`` after step ``rec`` (None: before the first)."""
         command = rec.command_rad_s if rec is not None else np.zeros(len(s.joints))
+        prediction = tuple(float(x) for x in s.prediction)
         snap = Snapshot(
             t_s=now_s() if rec is None else rec.t_s,
             step=s.step_index,
@@ -177,7 +262,7 @@ class SnapshotPublisher:
             angles_all_rad=tuple(float(x) for x in s.angles_all),
             task_joints=s.joints,
             angles_rad=tuple(float(x) for x in s.angles),
-            prediction_rad=tuple(float(x) for x in s.prediction),
+            prediction_rad=prediction,
             command_rad_s=tuple(float(x) for x in command),
             attended=s.joints[s.state.attended],
             attended_index=s.state.attended,
@@ -196,6 +281,7 @@ class SnapshotPublisher:
             recording=recording,
             auto_dpcc_after=auto_dpcc_after,
             plan=plan,
+            assist=assist_view(s, rec, prediction),
         )
         self._snapshot = snap
         return snap
