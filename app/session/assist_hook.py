@@ -87,7 +87,9 @@ class AssistHook:
         f = self.features
         learner = AssistLearner(f.n_features, self.lo_rad, alpha=self.alpha, lam=self.lam,
                                 n_active=f.n_active_nominal, config=self.config)
-        bad = sorted(k for k, v in sub.items() if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all())
+        # An all-NaN ``*v_old`` is the "never stepped" mark of a TD learner (gvf.py), not damage.
+        bad = sorted(k for k, v in sub.items() if np.asarray(v).dtype.kind == "f" and not np.isfinite(v).all()
+                     and not (k.endswith("v_old") and np.isnan(v).all()))
         if bad:
             raise ValueError(f"non-finite values in {bad}")
         try:

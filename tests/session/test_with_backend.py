@@ -75,3 +75,32 @@ def test_the_assistance_strategy_and_what_it_learned_come_along() -> None:
     assert before.keys() == after.keys() and before
     for k in before:
         np.testing.assert_array_equal(after[k], before[k], err_msg=k)
+
+
+def test_a_fresh_session_with_a_learned_strategy_can_swap_before_its_first_step() -> None:
+    """A never-stepped learner marks its ``v_old`` with NaN: that is not a damaged state."""
+    from app.control.assist import select_assist
+
+    clock, task = SimClock(), load_task("maze")
+    s = Session(_arm(clock, task), task, clock, assist=select_assist("recommended"))
+    t = s.with_backend(_arm(clock, task))
+    assert t.assist.selection == s.assist.selection
+    t.step(UserInput(1.0, False))
+    clock.advance(1 / 30)
+    t.step(UserInput(1.0, False))
+    assert t.assist.learner is not None
+
+
+def test_a_damaged_assistance_state_is_still_refused() -> None:
+    from app.control.assist import select_assist
+
+    clock, task = SimClock(), load_task("maze")
+    s = Session(_arm(clock, task), task, clock, assist=select_assist("recommended"))
+    for _ in range(5):
+        s.step(UserInput(1.0, False))
+        clock.advance(1 / 30)
+    state = s.assist.state_dict()
+    key = next(k for k in state if np.asarray(state[k]).dtype.kind == "f" and not k.endswith("v_old"))
+    state[key] = np.full_like(state[key], np.nan)
+    with pytest.raises(ValueError, match="non-finite"):
+        s.assist.prepare_load(state)
