@@ -47,20 +47,19 @@ applies the same checks to the viser dashboard's WebSocket):
 * **CORS** is closed: there is no CORS middleware, so no response carries
   ``Access-Control-Allow-Origin`` and browsers keep other origins from reading
   anything.
+
+Here: the per-connection verdict (:func:`check_connection`) and the ASGI middleware
+that applies it. The token itself (constant-time match, the private token file,
+:func:`resolve_token`) is :mod:`app.live.tokens`; addresses, Host and proxy headers
+are :mod:`app.live.addresses`; both are re-exported from here.
 """
 
 from __future__ import annotations
 
-import hmac
 import json
 import logging
-import os
-import secrets
-import stat
-import tempfile
 from collections.abc import Awaitable, Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qsl, urlencode, urlsplit
 
@@ -78,6 +77,7 @@ from app.live.addresses import (
     normalise_host,
 )
 from app.live.auth_throttle import AccessStats, client_key
+from app.live.tokens import MIN_TOKEN_CHARS, read_token_file, resolve_token, token_matches, write_token_file
 
 __all__ = [
     "MIN_TOKEN_CHARS",
@@ -104,7 +104,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 TOKEN_SUBPROTOCOL_PREFIX = "dpcc-token."
-MIN_TOKEN_CHARS = 16
 OPEN_PATHS = frozenset({"/api/health", "/favicon.ico"})
 """Answered without a token (health is what monitors and the page's first probe read)."""
 ENTRY_PATHS = frozenset({"/", "/static/index.html", "/docs", "/redoc"})
@@ -120,72 +119,6 @@ _ASGI = Callable[[dict[str, Any], Callable[[], Awaitable[dict[str, Any]]],
 def cookie_name_for(api_port: int | None) -> str:
     """Cookies ignore ports: the name carries the API port so two servers on one host do not clash."""
     return "dpcc_token" if not api_port else f"dpcc_token_{api_port}"
-
-
-# -- the token -------------------------------------------------------------------------------
-def token_matches(candidate: str | None, token: str) -> bool:
-    if not candidate:
-        return False
-    return hmac.compare_digest(candidate.encode("utf-8", "surrogateescape"), token.encode("utf-8"))
-
-
-def read_token_file(path: Path) -> str | None:
-    """The token stored in ``path`` if the file is ours and private (mode 0600 or stricter)."""
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    if not stat.S_ISREG(st.st_mode) or st.st_mode & 0o077 or (hasattr(os, "getuid") and st.st_uid != os.getuid()):
-        log.warning("ignoring token file %s: not a private regular file of this user", path)
-        return None
-    text = path.read_text().strip()
-    return text if len(text) >= MIN_TOKEN_CHARS else None
-
-
-def write_token_file(path: Path, token: str) -> Path:
-    """Write ``token`` to ``path`` with mode 0600 (atomically: a temp file renamed over it)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)  # mkstemp: mode 0600
-    try:
-        os.fchmod(fd, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(token + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def resolve_token(bind_host: str, token: str | None, token_file: Path | None,
-                  env: Mapping[str, str] = os.environ) -> tuple[str | None, str]:
-    """(token or None, where it came from: "option", "env", "file", "generated", "none").
-
-    ``--token`` wins, then ``DPCC_TOKEN``; on loopback that is all (no token: none
-    required). On any other address a private ``token_file`` is reused, else a new
-    token is generated and written there (mode 0600).
-    """
-    for value, source in ((token, "option"), (env.get("DPCC_TOKEN"), "env")):
-        if value:
-            if len(value) < MIN_TOKEN_CHARS:
-                raise ValueError(f"the access token ({source}) must be at least {MIN_TOKEN_CHARS} characters")
-            if not all(33 <= ord(c) <= 126 for c in value) or any(c in ",;\"\\" for c in value):
-                raise ValueError(f"the access token ({source}) must be printable ASCII without spaces, commas, "
-                                 "semicolons, quotes or backslashes (it travels in a cookie and a header)")
-            return value, source
-    if is_loopback_host(bind_host):
-        return None, "none"
-    if token_file is None:
-        raise ValueError(f"binding {bind_host} needs an access token: give --token, DPCC_TOKEN or --token-file")
-    existing = read_token_file(Path(token_file))
-    if existing is not None:
-        return existing, "file"
-    new = secrets.token_urlsafe(32)
-    write_token_file(Path(token_file), new)
-    return new, "generated"
 
 
 # -- the per-connection verdict ------------------------------------------------------------------
