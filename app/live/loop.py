@@ -14,6 +14,9 @@ the thin owner that wires parts with one job each:
 * :mod:`app.live.emg_calibration`: the EMG calibration routine;
 * :mod:`app.live.publisher`: the immutable :class:`Snapshot` readers get every tick,
   and the per-step history for plots;
+* :mod:`app.live.loop_backend`: the backend's live defaults, its start pose, the swap;
+* :mod:`app.live.loop_thread`: the thread, and the exception that ended it;
+* :mod:`app.live.protocol`: a clinician's session plan and its rules;
 * the recorder (:mod:`app.live.recorder`) and checkpoints (:mod:`app.session.checkpoint`).
 
 What stays here is what only the owner can decide: the step itself (input, session
@@ -25,7 +28,6 @@ Nothing outside the loop thread touches the learner's arrays.
 
 from __future__ import annotations
 
-import logging
 import threading
 import time
 from collections.abc import Callable
@@ -37,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from app.arms.base import ArmBackend, BackendError, make_backend
+from app.arms.base import ArmBackend, make_backend
 from app.arms.config import ArmConfig, load_arm_config
 from app.control.controller import UserInput
 from app.control.settings import ControlSettings, Mode, paper_k
@@ -52,7 +54,9 @@ from app.live.input_arbiter import (
     InputArbiter,
     InputSource,
 )
+from app.live.loop_backend import backend_options, place_sim_arm, swap_backend
 from app.live.loop_config import LoopConfig
+from app.live.loop_thread import LoopThread
 from app.live.protocol import SessionPlan
 from app.live.publisher import Snapshot, SnapshotPublisher
 from app.live.recorder import Recorder
@@ -62,17 +66,7 @@ from app.tasks import Task, load_task
 
 __all__ = ["ControlLoop", "LoopConfig", "Snapshot", "LoopTiming", "InputSource", "INPUT_SOURCES"]
 
-log = logging.getLogger(__name__)
-
 _HOLD = UserInput(0.0, False)
-
-
-def _backend_options(backend: str, options: dict[str, Any] | None) -> dict[str, Any]:
-    opts = dict(options or {})
-    if backend == "sim":
-        opts.setdefault("watchdog_s", 0.25)  # a dead loop must not leave the arm moving
-        opts.setdefault("tracking_tolerance_rad", 0.003)  # stuck, late or noisy: a fault
-    return opts
 
 
 class ControlLoop:
@@ -98,8 +92,8 @@ class ControlLoop:
         self.arm_config: ArmConfig = load_arm_config(config.arm)
         self.backend = backend if backend is not None else make_backend(
             config.backend, self.arm_config, clock=self.clock,
-            **_backend_options(config.backend, config.backend_options))
-        self._place_sim_arm(task)
+            **backend_options(config.backend, config.backend_options))
+        place_sim_arm(self.backend, self.arm_config, task)
         self.backend.connect()
         self.emg = self._make_emg(config) if config.emg_calibration is not None else None
         self._emg_cal = None if self.emg is None else EmgCalibration(self.emg, config.emg_calibration)
@@ -109,15 +103,12 @@ class ControlLoop:
         self.publisher = SnapshotPublisher(config.history_s)
         self.scheduler = Scheduler(self.clock, sleep, lambda: 1.0 / self.session.control.rate_hz,
                                    overrun_hold_ticks=config.overrun_hold_ticks, on_hold=self._on_overrun_hold)
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._thread_error: BaseException | None = None
+        self._runner = LoopThread(lambda stop: self._run(stop), self._on_thread_death)
         self._last_checkpoint_t = 0.0
         self.recorder: Recorder | None = None
         self._session_count = 0
         self.plan: SessionPlan | None = None
         """The clinician's session plan, if one was started (see :mod:`app.live.protocol`)."""
-        self._plan_cache: tuple[SessionPlan | None, dict[str, Any]] = (None, {})
         self.circuit_settings: list[dict[str, Any]] = []
         """Per finished circuit of this session: the settings in force when it ended (k, mode, gamma)."""
         self._build_session(task, control, LearnerSettings())
@@ -134,16 +125,6 @@ class ControlLoop:
     def _start_mode(self) -> Mode:
         """DPCC from the start when asked to switch after 0 circuits, else TPC training."""
         return "dpcc" if self.config.auto_dpcc_after == 0 else "tpc"
-
-    def _place_sim_arm(self, task: Task) -> None:
-        """Put a simulated arm at the task's start pose (real arms stay where they are)."""
-        from app.arms.sim import SimulatedArm
-
-        if isinstance(self.backend, SimulatedArm):
-            q = self.backend.angles_rad.copy()
-            for j, v in zip(task.joints, task.start_rad, strict=True):
-                q[self.arm_config.index(j)] = v
-            self.backend.angles_rad = q
 
     def _build_session(self, task: Task, control: ControlSettings, learner: LearnerSettings,
                        session: Session | None = None, plan: SessionPlan | None = None) -> None:
@@ -170,10 +151,10 @@ class ControlLoop:
                 **self.session.control.to_dict(), **lrn}))
 
     def _record_folder(self, stamp: str, plan: SessionPlan | None) -> Path:
-        """``<record_dir>/<participant>/<session>-<time>`` for a plan, else ``session-<time>-NN``."""
+        """The plan's folder (:meth:`SessionPlan.record_folder`), else ``session-<time>-NN``."""
         assert self.config.record_dir is not None
         if plan is not None:
-            return Path(self.config.record_dir) / plan.participant / f"{plan.session}-{stamp}"
+            return plan.record_folder(Path(self.config.record_dir), stamp)
         return Path(self.config.record_dir) / f"session-{stamp}-{self._session_count:02d}"
 
     # -- commands from other threads --------------------------------------------------
@@ -293,15 +274,11 @@ class ControlLoop:
         self.circuit_settings.append({"k": s.control.k, "mode": s.control.mode,
                                       "gamma": list(s.learner_settings.gamma)})
         self._maybe_switch_to_dpcc(now, step)
-        plan = self.plan
-        if plan is not None and plan.state in ("running", "paused"):
-            done = len(s.task.circuits)
-            plan = plan.with_(circuits_done=done)
-            if done >= plan.protocol.total:
-                plan = plan.with_(state="done")
+        if self.plan is not None and self.plan.under_way:
+            self.plan = self.plan.after_circuit(len(s.task.circuits))
+            if self.plan.state == "done":
                 self.running = False
-                s.events.append(SessionEvent("settings", now, step, "protocol done", plan.to_dict()))
-            self.plan = plan
+                s.events.append(SessionEvent("settings", now, step, "protocol done", self.plan.to_dict()))
 
     def _maybe_switch_to_dpcc(self, now: float, step: int) -> None:
         """After ``auto_dpcc_after`` circuits of TPC training, DPCC (once)."""
@@ -334,80 +311,51 @@ class ControlLoop:
             timing=self.scheduler.stats.timing_cached(self.session.control.rate_hz),
             recording={} if r is None else {"folder": str(r.folder), "rows": r.written, "dropped": r.dropped},
             auto_dpcc_after=self.auto_dpcc_after, circuit_settings=self.circuit_settings,
-            plan=None if self.plan is None else self._plan_dict())
+            plan=None if self.plan is None else self.plan.published)
 
-    def _plan_dict(self) -> dict[str, Any]:
-        # Rebuilt only when the plan object changes (it is immutable).
-        plan = self.plan
-        assert plan is not None
-        if self._plan_cache[0] is not plan:
-            self._plan_cache = (plan, plan.to_dict())
-        return self._plan_cache[1]
-
-    # -- thread -------------------------------------------------------------------------
+    # -- thread (app.live.loop_thread) ----------------------------------------------------
     @property
     def thread_alive(self) -> bool:
         """The loop thread is running (False before :meth:`start`, after :meth:`stop`, or
         when it died: then :attr:`thread_error` says why)."""
-        t = self._thread
-        return t is not None and t.is_alive()
+        return self._runner.running
 
     @property
     def thread_error(self) -> BaseException | None:
-        """The exception that ended the loop thread, if one did (None while it runs or
-        after a clean stop)."""
-        return self._thread_error
+        """The exception that ended the loop thread (None while it runs or after a clean stop)."""
+        return self._runner.error
 
     @property
     def alive(self) -> bool:
-        """For a supervisor: the thread runs, was never started, or was asked to stop
-        (False only when it ended on its own: it died)."""
-        t = self._thread
-        return t is None or t.ident is None or t.is_alive() or self._stop.is_set()
+        """For a supervisor: False only when the thread ended on its own (it died)."""
+        return self._runner.alive
 
     @property
     def thread(self) -> threading.Thread | None:
         """The loop thread (None before :meth:`start` and after :meth:`stop`)."""
-        return self._thread
+        return self._runner.thread
 
     def request_stop(self) -> None:
         """Ask the thread to stop at its next step boundary without waiting for it
         (:meth:`stop` joins it and closes everything)."""
-        self._stop.set()
+        self._runner.request_stop()
 
     def start(self) -> None:
-        if self.thread_alive:
-            return
-        self._stop.clear()
-        self._thread_error = None
-        self._thread = threading.Thread(target=self._thread_main, name="control-loop", daemon=True)
-        self._thread.start()
+        self._runner.start()
 
-    def _thread_main(self) -> None:
-        try:
-            self._run()
-        except BaseException as e:  # kept for thread_error; the arm is told to hold
-            self._thread_error = e
-            try:
-                self.backend.hold()
-            except Exception:
-                log.debug("hold after the loop died failed", exc_info=True)
-            # On to threading.excepthook: serve's supervisor names the cause in one line
-            # and stops the service; elsewhere Python prints the traceback as usual.
-            raise
+    def _run(self, stop: threading.Event) -> None:
+        """The scheduler's loop on the loop thread until ``stop`` (``tick`` is looked up on
+        every call, so a test may wrap it)."""
+        self.scheduler.run(lambda hold: self.tick(hold=hold), stop)
 
-    def _run(self) -> None:
-        """The scheduler's loop on this thread until :meth:`stop` (``tick`` is looked up
-        on every call, so a test may wrap it)."""
-        self.scheduler.run(lambda hold: self.tick(hold=hold), self._stop)
+    def _on_thread_death(self) -> None:
+        """The thread died: tell the arm to hold."""
+        self.backend.hold()
 
     def stop(self, *, checkpoint: bool = True) -> None:
         """Stop the thread, hold the arm, checkpoint (unless told not to: e.g. when the
         checkpoint on disk was refused and must stay as it is), close the recording."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
+        self._runner.join(timeout_s=5.0)
         with suppress(Exception):  # shutting down: each step is tried whatever the others did
             self.backend.hold()
         if checkpoint and self.config.checkpoint_path is not None:
@@ -425,38 +373,22 @@ class ControlLoop:
         """Switch task/layout: a new session (the learner starts fresh: the feature
         normalisation depends on the task's joint range)."""
         task = load_task(name)
-        self._place_sim_arm(task)
+        place_sim_arm(self.backend, self.arm_config, task)
         s = self.session
         self._build_session(task, s.control.replace(mode=self._start_mode(), k=self._default_k(task)),
                             s.learner_settings)
         self.auto_dpcc_after = self.config.auto_dpcc_after
 
     def set_backend(self, backend: str, arm: str | None = None, options: dict[str, Any] | None = None) -> None:
-        """Switch arm backend (and arm model) at a step boundary; the learner is kept.
-
-        The old backend is told to hold and disconnected first; if the new one cannot
-        be built or connected, the old one is reconnected and the error re-raised
-        (ValueError for a bad name or option, BackendError when it cannot be reached).
-        """
+        """Switch arm backend (and arm model) at a step boundary; the learner is kept
+        (:func:`app.live.loop_backend.swap_backend`: ValueError for a bad name or option,
+        BackendError when it cannot be reached; either way the old backend stays)."""
         arm_cfg = load_arm_config(arm or self.config.arm)
-        opts = _backend_options(backend, options)
-        old_backend, old_arm = self.backend, self.arm_config
-        new = make_backend(backend, arm_cfg, clock=self.clock, **opts)  # bad names/options: nothing touched
-        for j in self.session.joints:
-            arm_cfg.index(j)  # the new arm must have the task's joints
-        with suppress(Exception):
-            old_backend.hold()
-        old_backend.disconnect()
-        try:
-            self.backend, self.arm_config = new, arm_cfg
-            self._place_sim_arm(self.session.task)
-            new.connect()
-        except (BackendError, OSError) as e:
-            self.backend, self.arm_config = old_backend, old_arm
-            old_backend.connect()
-            raise BackendError(f"{backend}: {e}") from None
+        opts = backend_options(backend, options)
         s = self.session
-        self._build_session(s.task, s.control, s.learner_settings, session=s.with_backend(new))
+        self.backend = swap_backend(self.backend, backend, arm_cfg, opts, task=s.task, clock=self.clock)
+        self.arm_config = arm_cfg
+        self._build_session(s.task, s.control, s.learner_settings, session=s.with_backend(self.backend))
         self.config = replace(self.config, backend=backend, arm=arm_cfg.name, backend_options=opts)
 
     def start_plan(self, plan: SessionPlan) -> SessionPlan:
@@ -464,14 +396,12 @@ class ControlLoop:
         fresh), recorded under the participant's folder, TPC training for
         ``train_circuits`` then DPCC, stopping after the last assisted circuit."""
         task = load_task(plan.task)  # a bad name: nothing changed
-        starting = plan.with_(state="running", circuits_done=0, folder=None)
-        self._place_sim_arm(task)
+        starting = plan.started()
+        place_sim_arm(self.backend, self.arm_config, task)
         s = self.session
-        train = plan.protocol.train_circuits
-        mode: Mode = "tpc" if train > 0 else "dpcc"
-        self._build_session(task, s.control.replace(mode=mode, k=self._default_k(task)), s.learner_settings,
-                            plan=starting)
-        self.auto_dpcc_after = train if train > 0 else None
+        self._build_session(task, s.control.replace(mode=plan.protocol.start_mode, k=self._default_k(task)),
+                            s.learner_settings, plan=starting)
+        self.auto_dpcc_after = plan.protocol.switch_after
         self.running = True
         # One assignment: readers on other threads see the old plan or the whole new one.
         self.plan = starting.with_(folder=None if self.recorder is None else str(self.recorder.folder))
@@ -481,23 +411,19 @@ class ControlLoop:
 
     def pause_plan(self, paused: bool) -> SessionPlan:
         """Pause (the arm holds) or resume a running plan."""
-        plan = self.plan
-        if plan is None or plan.state not in ("running", "paused"):
+        if self.plan is None:
             raise ValueError("no session is under way: start one first")
-        self.plan = plan.with_(state="paused" if paused else "running")
+        self.plan = self.plan.paused(paused)
         self.running = not paused
         return self.plan
 
     def stop_plan(self) -> SessionPlan:
         """End the plan early (the arm holds; the recording stays open until the next session)."""
-        plan = self.plan
-        if plan is None:
+        if self.plan is None:
             raise ValueError("no session to stop")
-        if plan.state in ("running", "paused", "ready"):
-            plan = plan.with_(state="stopped")
-        self.plan = plan
+        self.plan = self.plan.stopped()
         self.running = False
-        return plan
+        return self.plan
 
     def reset_task(self) -> None:
         self.session.task.reset()

@@ -6,7 +6,8 @@ circuits, learning on throughout. :class:`SessionPlan` is that protocol as data 
 its state; the control loop owns it (:meth:`app.live.loop.ControlLoop.start_plan`)
 and advances it when a circuit ends: after ``train_circuits`` it switches to DPCC,
 after ``train_circuits + assisted_circuits`` it stops the task (the arm holds) and
-the plan is ``done``. The dashboard and ``/api/session`` show and steer the same
+the plan is ``done``. The plan's own rules (which state follows which, the mode it
+starts in, where it is recorded) are here as pure methods; the loop applies them. The dashboard and ``/api/session`` show and steer the same
 object, so an API-only user gets the same session as a clinician in the browser.
 
 The recording of a plan goes to ``<record_dir>/<participant>/<session>-<time>/``,
@@ -18,7 +19,11 @@ from __future__ import annotations
 
 import re
 from dataclasses import asdict, dataclass, replace
+from functools import cached_property
+from pathlib import Path
 from typing import Any, Literal
+
+from app.control.settings import Mode
 
 __all__ = ["Protocol", "PRESETS", "SessionPlan", "PlanState", "check_name", "protocol_progress"]
 
@@ -56,6 +61,16 @@ class Protocol:
     def total(self) -> int:
         return self.train_circuits + self.assisted_circuits
 
+    @property
+    def start_mode(self) -> Mode:
+        """TPC training first; DPCC from the start when there is no training block."""
+        return "tpc" if self.train_circuits > 0 else "dpcc"
+
+    @property
+    def switch_after(self) -> int | None:
+        """Circuits of TPC before the loop switches to DPCC (None: it starts in DPCC)."""
+        return self.train_circuits if self.train_circuits > 0 else None
+
 
 PRESETS: dict[str, Protocol] = {
     "paper (30 training + 53 assisted)": Protocol(30, 53),
@@ -85,6 +100,37 @@ class SessionPlan:
     def with_(self, **changes: Any) -> SessionPlan:
         return replace(self, **changes)
 
+    @property
+    def under_way(self) -> bool:
+        """Running or paused: circuits still count, and no other plan may start."""
+        return self.state in ("running", "paused")
+
+    def started(self) -> SessionPlan:
+        """The plan as it starts: running, no circuit done, no recording folder yet."""
+        return self.with_(state="running", circuits_done=0, folder=None)
+
+    def after_circuit(self, circuits_done: int) -> SessionPlan:
+        """A circuit ended with ``circuits_done`` in all: counted, and ``done`` after the last
+        one. A plan that is not under way is returned unchanged."""
+        if not self.under_way:
+            return self
+        plan = self.with_(circuits_done=circuits_done)
+        return plan.with_(state="done") if circuits_done >= self.protocol.total else plan
+
+    def paused(self, paused: bool) -> SessionPlan:
+        """Paused or running again (ValueError when no plan is under way)."""
+        if not self.under_way:
+            raise ValueError("no session is under way: start one first")
+        return self.with_(state="paused" if paused else "running")
+
+    def stopped(self) -> SessionPlan:
+        """Ended early (a plan already done or stopped stays as it is)."""
+        return self.with_(state="stopped") if self.state in ("running", "paused", "ready") else self
+
+    def record_folder(self, record_dir: Path, stamp: str) -> Path:
+        """Where this plan's session is recorded: ``<record_dir>/<participant>/<session>-<stamp>``."""
+        return Path(record_dir) / self.participant / f"{self.session}-{stamp}"
+
     def phase(self) -> str:
         """``training``, ``assisted`` or ``finished`` from the circuits done so far."""
         if self.circuits_done >= self.protocol.total:
@@ -96,6 +142,12 @@ class SessionPlan:
         d["phase"] = self.phase()
         d["progress"] = protocol_progress(self)
         return d
+
+    @cached_property
+    def published(self) -> dict[str, Any]:
+        """:meth:`to_dict`, built once per plan (the plan is immutable): what every snapshot
+        carries. Shared by readers: do not modify it."""
+        return self.to_dict()
 
 
 def protocol_progress(plan: SessionPlan) -> str:

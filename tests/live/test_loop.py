@@ -190,8 +190,9 @@ def test_thread_alive_and_the_error_that_ended_it() -> None:
             raise RuntimeError("a bug in the step")
 
         loop.call(lambda: setattr(loop.session, "step", boom))
-        if loop._thread is not None:
-            loop._thread.join(timeout=5.0)
+        thread = loop.thread
+        if thread is not None:
+            thread.join(timeout=5.0)
         assert not loop.thread_alive and not loop.alive  # died: the supervisor sees it
         assert isinstance(loop.thread_error, RuntimeError) and "a bug in the step" in str(loop.thread_error)
         # The arm was told to hold when the thread died.
