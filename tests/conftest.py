@@ -1,15 +1,137 @@
-"""Suite-wide test configuration."""
+"""Suite-wide test configuration: the browser requirement in CI, and running in parallel.
+
+``python -m pytest`` runs the whole suite on two pytest-xdist workers: without ``-n``,
+:func:`pytest_cmdline_main` sets ``-n 2 --dist loadgroup --no-loadscope-reorder`` (most
+tests wait on real time, sockets and subprocesses, so two workers on two cores nearly
+halve the wall time; the options are set here and not in ``addopts`` so that
+``-p no:xdist`` still parses). Three rules keep that sound:
+
+* **Groups.** Tests that share a fixture wider than one test (module, class or
+  package scope: one browser, one Ray instance, one experiment run) are put in one
+  ``xdist_group``, so the fixture is built once, on one worker. Every browser test is
+  in the group ``browser``: one software-rendered Chromium at a time.
+* **Order.** On the workers, the browser group and the other grouped or ``slow``
+  modules come first (the longest work starts at once; the many short tests fill in
+  behind). Modules stay contiguous, so module fixtures are built once either way.
+* **Exclusive tests.** A test marked ``exclusive`` (it asserts real-time behaviour
+  of the whole machine, e.g. the loop's period under 50 clients) runs while no
+  other worker runs a test: it takes a turnstile lock and then an exclusive lock
+  that every other test holds shared (``fcntl.flock``; the turnstile keeps the
+  exclusive test from waiting forever behind a stream of short ones).
+
+``-p no:xdist`` (or ``-n 0``) runs everything in one process as before, ``-n N`` on N
+workers; a single test file or test id runs on its own either way.
+"""
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
+_WIDE_SCOPES = ("package", "module", "class")
+XDIST_WORKERS = 2
+"""Workers when ``-n`` is not given (the VM and CI have two cores)."""
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config: pytest.Config) -> None:
+    """The whole suite (no files or ids named) runs on :data:`XDIST_WORKERS` xdist workers
+    unless ``-n`` was given, xdist is not loaded (``-p no:xdist``), this is a worker, or a
+    debugger or a listing wants one process (``--pdb``, ``--collect-only``). Named files
+    run in one process (starting workers costs seconds) unless ``-n`` says otherwise."""
+    if not config.pluginmanager.hasplugin("xdist") or hasattr(config, "workerinput"):
+        return
+    if config.args_source == pytest.Config.ArgsSource.ARGS:
+        return
+    if config.getoption("numprocesses", None) is not None or config.getoption("dist", "no") != "no":
+        return
+    if config.getoption("usepdb", False) or config.getoption("collectonly", False):
+        return
+    config.option.numprocesses = XDIST_WORKERS
+    config.option.dist = "loadgroup"
+    config.option.loadscopereorder = False
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "exclusive: runs while no other xdist worker runs a test "
+                                       "(real-time assertions about the whole machine)")
+
+
+def _group(item: pytest.Item) -> str | None:
+    """The xdist group of ``item``: ``browser``, or the node that owns its widest shared fixture."""
+    if item.get_closest_marker("browser"):
+        return "browser"
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return None
+    best: tuple[int, str] | None = None
+    for defs in info.name2fixturedefs.values():
+        if not defs:
+            continue
+        fixturedef = defs[-1]
+        scope = fixturedef.scope
+        if scope not in _WIDE_SCOPES:
+            continue
+        rank = _WIDE_SCOPES.index(scope)
+        # A package fixture is shared by its package's modules; module and class ones by one module.
+        owner = fixturedef.baseid if scope == "package" else item.nodeid.split("::", 1)[0]
+        if best is None or rank < best[0]:
+            best = (rank, f"{scope}:{owner}")
+    return None if best is None else best[1]
+
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """In CI (DPCC_REQUIRE_BROWSER=1) a missing chromium is an error, not a skip."""
+    """In CI (DPCC_REQUIRE_BROWSER=1) a missing chromium is an error, not a skip; the
+    xdist groups and, on a worker, the order (see the module docstring)."""
     if os.environ.get("DPCC_REQUIRE_BROWSER") and shutil.which("chromium") is None:
         if any(item.get_closest_marker("browser") for item in items):
             raise pytest.UsageError("DPCC_REQUIRE_BROWSER is set but no chromium is on PATH")
+    rank: dict[str, int] = {}
+    for item in items:
+        group = _group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+        module = item.nodeid.split("::", 1)[0]
+        r = 0 if group == "browser" else 1 if group is not None or item.get_closest_marker("slow") else 2
+        rank[module] = min(rank.get(module, 2), r)
+    if hasattr(config, "workerinput"):  # an xdist worker: every worker sorts the same way
+        items.sort(key=lambda it: rank[it.nodeid.split("::", 1)[0]])
+
+
+@contextmanager
+def _flock(path: Path, mode: int) -> Iterator[None]:
+    with open(path, "a") as f:
+        fcntl.flock(f, mode)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    """On xdist workers: every test holds the run's lock shared, an ``exclusive`` one alone."""
+    workerinput = getattr(item.config, "workerinput", None)
+    if workerinput is None:
+        yield
+        return
+    # The run's own temporary folder (xdist gives each worker <run>/popen-gwN), else /tmp.
+    basetemp = getattr(item.config.option, "basetemp", None)
+    folder = Path(basetemp).parent if basetemp else Path(tempfile.gettempdir())
+    gate = folder / f"dpcc-{workerinput['testrunuid']}.gate"
+    lock = folder / f"dpcc-{workerinput['testrunuid']}.lock"
+    if item.get_closest_marker("exclusive"):
+        with _flock(gate, fcntl.LOCK_EX), _flock(lock, fcntl.LOCK_EX):
+            yield
+    else:
+        with _flock(gate, fcntl.LOCK_EX):
+            pass  # wait while an exclusive test is queued or running
+        with _flock(lock, fcntl.LOCK_SH):
+            yield

@@ -3,6 +3,12 @@
 One loop, one dashboard, one API server and one browser for the module. The 3-D
 view renders through SwiftShader (software WebGL), which is slow: the motion is
 paused before screenshots. Set ``DPCC_SCREENSHOT_DIR`` to keep the screenshots.
+
+The loop runs on a :class:`ScaledClock`: real time, except in the clinician's
+end-to-end session, where the loop's clock runs at :data:`E2E_CLOCK_RATE` times real
+time so the simulated user's two circuits (about 60 s of loop time) do not take a
+minute of the suite. The loop, the simulated arm and user all read that one clock,
+so the session is the same, only sooner; the page and the browser are untouched.
 """
 
 from __future__ import annotations
@@ -42,6 +48,30 @@ VIEWPORT = {"width": 1280, "height": 820}
 """Software WebGL renders every pixel on the CPU: a modest window keeps the suite quick."""
 
 
+class ScaledClock:
+    """The monotonic clock, running ``rate`` times as fast from the moment :meth:`set_rate`
+    is called (continuous: it never jumps). ``sleep`` sleeps that much less real time."""
+
+    def __init__(self) -> None:
+        self._base = (0.0, time.monotonic(), 1.0)  # (clock at m0, m0, rate): replaced as a whole
+
+    def now(self) -> float:
+        t0, m0, rate = self._base
+        return t0 + (time.monotonic() - m0) * rate
+
+    def set_rate(self, rate: float) -> None:
+        m = time.monotonic()
+        t0, m0, old = self._base
+        self._base = (t0 + (m - m0) * old, m, float(rate))
+
+    def sleep(self, dt_s: float) -> None:
+        time.sleep(max(0.0, dt_s) / self._base[2])
+
+
+E2E_CLOCK_RATE = 3.0
+"""How much faster than real time the loop runs during the clinician's session test."""
+
+
 def wait_for(cond: Callable[[], bool], timeout_s: float = 10.0, every_s: float = 0.05) -> bool:
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
@@ -58,6 +88,7 @@ def set_running(loop: ControlLoop, running: bool) -> None:
 @dataclass
 class System:
     loop: ControlLoop
+    clock: ScaledClock
     dashboard: Dashboard
     api_url: str
     shots: Path
@@ -69,8 +100,9 @@ class System:
 
 @pytest.fixture(scope="module")
 def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
+    clock = ScaledClock()
     loop = ControlLoop(LoopConfig(task="waypoints", auto_dpcc_after=None,
-                                  record_dir=tmp_path_factory.mktemp("sessions")))
+                                  record_dir=tmp_path_factory.mktemp("sessions")), clock=clock, sleep=clock.sleep)
     loop.start()
     dash = Dashboard(loop, port=0)
     dash.start()
@@ -86,7 +118,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
     shots = Path(os.environ.get("DPCC_SCREENSHOT_DIR") or tmp_path_factory.mktemp("screens"))
     shots.mkdir(parents=True, exist_ok=True)
     try:
-        yield System(loop, dash, f"http://127.0.0.1:{port}", shots)
+        yield System(loop, clock, dash, f"http://127.0.0.1:{port}", shots)
     finally:
         server.should_exit = True
         thread.join(timeout=10.0)
@@ -400,11 +432,13 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
     """From the dashboard only: name the participant and session, pick a 1 + 1 protocol,
     start (the simulated user drives), clear an injected fault with the Reset button,
     wait for the end, write the report and download it. Prints the time from opening
-    the page to the first circuit."""
+    the page to the first circuit (real seconds, with the loop's clock at
+    :data:`E2E_CLOCK_RATE` times real time)."""
     loop = system.loop
     loop.call(lambda: loop.stop_plan() if loop.plan is not None else None)
     apply_settings(loop, {"input_source": "sim"})
     context = browser.new_context(viewport={"width": 1366, "height": 768})  # type: ignore[attr-defined]
+    system.clock.set_rate(E2E_CLOCK_RATE)
     try:
         page = context.new_page()
         t_open = time.monotonic()
@@ -451,13 +485,13 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
         t_done = time.monotonic()
         page.get_by_text("Session finished", exact=False).first.wait_for(timeout=10_000)
         page.screenshot(path=str(system.shots / "dashboard_session_done.png"))
-        print(f"\nclinician e2e: page open -> panel ready {t_ready - t_open:.1f} s, -> Start {t_start - t_open:.1f} s, "
+        print(f"\nclinician e2e (loop clock at {E2E_CLOCK_RATE:g}x): page open -> panel ready {t_ready - t_open:.1f} s, -> Start {t_start - t_open:.1f} s, "
               f"-> first circuit under way {t_circuit_start - t_open:.1f} s, -> first circuit done "
               f"{t_first_done - t_open:.1f} s, -> protocol done {t_done - t_open:.1f} s")
         (system.shots / "e2e_times.json").write_text(json.dumps({
             "panel_ready_s": t_ready - t_open, "start_clicked_s": t_start - t_open,
             "first_circuit_started_s": t_circuit_start - t_open, "first_circuit_done_s": t_first_done - t_open,
-            "protocol_done_s": t_done - t_open}))
+            "protocol_done_s": t_done - t_open, "loop_clock_rate": E2E_CLOCK_RATE}))
         page.get_by_role("button", name="Report").click()
         message = page.locator('[data-testid="session-message"]')
         assert wait_for(lambda: "report" in (message.text_content() or "").lower()
@@ -472,5 +506,6 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
         r = context.request.get(href)
         assert r.ok and "<html" in r.text().lower()
     finally:
+        system.clock.set_rate(1.0)
         set_running(loop, True)
         context.close()

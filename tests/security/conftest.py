@@ -1,4 +1,4 @@
-"""A running control loop behind the API with the access token set, as ``serve`` builds it."""
+"""The control loop behind the API with the access token set, as ``serve`` builds it (on a simulated clock)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,10 @@ with warnings.catch_warnings():  # starlette prefers httpx2; httpx is what is in
 
 from app.live.api import create_app
 from app.live.auth_throttle import AccessStats
+from app.core.clock import SimClock
 from app.live.loop import ControlLoop, LoopConfig
 from app.live.security import SecurityConfig, allowed_hosts_for, cookie_name_for
+from tests.sim_loop import Stepper, sim_loop
 
 TOKEN = "s3cret-token-for-tests-0123456789"
 API_PORT = 8000
@@ -29,10 +31,18 @@ REMOTE_CLIENT = ("192.0.2.7", 51000)  # TEST-NET-1: a machine on the network
 
 @pytest.fixture
 def loop(tmp_path: Path) -> Iterator[ControlLoop]:
-    lp = ControlLoop(LoopConfig(task="waypoints", record_dir=None, auto_dpcc_after=None))
-    lp.start()
+    """The loop on a simulated clock, no thread: a test steps it with ``step`` (tests/sim_loop.py);
+    what the API sends it (``loop.call``) runs at once, as between two of its steps."""
+    lp, _ = sim_loop(LoopConfig(task="waypoints", record_dir=None, auto_dpcc_after=None))
     yield lp
     lp.stop()
+
+
+@pytest.fixture
+def step(loop: ControlLoop) -> Stepper:
+    """``step(n)``: ``n`` ticks of the loop on its simulated clock."""
+    assert isinstance(loop.clock, SimClock)
+    return Stepper(loop, loop.clock)
 
 
 FAST_THROTTLE_S = 0.01

@@ -64,14 +64,15 @@ def _request(client: Any, method: str, path: str, body: Any, headers: dict[str, 
     {"Cookie": f"dpcc_token_9999={TOKEN}"},  # another server's cookie name
 ])
 def test_mutations_without_the_right_token_are_401_and_change_nothing(
-        make_client: Callable[..., Any], loop: ControlLoop, tmp_path: Path, credentials: dict[str, str]) -> None:
+        make_client: Callable[..., Any], loop: ControlLoop, step: Any, tmp_path: Path,
+        credentials: dict[str, str]) -> None:
     client = make_client()
     before = _state(loop, tmp_path)
     for method, path, body in MUTATIONS:
         r = _request(client, method, path, body, credentials)
         assert r.status_code == 401, (method, path, r.status_code, r.text)
         assert r.headers["www-authenticate"].startswith("Bearer")
-    time.sleep(0.1)  # a few ticks: anything queued would have landed
+    step(3)  # a few ticks: anything queued would have landed
     assert _state(loop, tmp_path) == before
 
 

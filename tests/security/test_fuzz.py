@@ -1,17 +1,20 @@
 """The API fuzzed from its own OpenAPI schema (schemathesis, in-process ASGI) while the
-control loop runs: no 5xx, the loop keeps its rate, and every refused request (4xx)
-leaves the settings as they were.
+control loop steps: no 5xx, the loop keeps stepping at its rate, and every refused
+request (4xx) leaves the settings as they were.
 
 Every operation gets schema-conforming (positive) and schema-violating (negative)
-cases, plus a hand-made set of hostile raw bodies. Two things are steered so the
-rate check stays meaningful: a *valid* ``rate_hz`` is replaced by 30 (an invalid
-one is still sent), and the loop is built without the automatic TPC->DPCC switch
-(it would change ``mode`` on its own).
+cases, plus a hand-made set of hostile raw bodies. The loop runs on a simulated clock
+(``tests/sim_loop.py``): one tick after every request, so work the API sends it lands
+between two steps as it would on the loop thread, and the test is as fast as the
+fuzzing. Two things are steered so the rate check stays meaningful: a *valid*
+``rate_hz`` is replaced by 30 (an invalid one is still sent), and the loop is built
+without the automatic TPC->DPCC switch (it would change ``mode`` on its own).
+Whether the real-time loop keeps its period under concurrent API load is
+``tests/security/test_load.py`` (a real ``serve``, 50 clients, run alone).
 """
 
 from __future__ import annotations
 
-import gc
 import time
 from collections import Counter
 from pathlib import Path
@@ -25,16 +28,16 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from schemathesis import GenerationMode  # noqa: E402
 
 from app.live.api import create_app  # noqa: E402
+from app.core.clock import SimClock  # noqa: E402
 from app.live.loop import ControlLoop, LoopConfig  # noqa: E402
 from app.live.security import SecurityConfig, allowed_hosts_for  # noqa: E402
 from app.live.settings import read_settings  # noqa: E402
-from tests.security.conftest import MIN_IDLE_CORES, idle_cores  # noqa: E402
+from tests.sim_loop import Stepper, sim_loop  # noqa: E402
 
 TOKEN = "fuzz-token-0123456789abcdef"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 EXAMPLES_PER_OPERATION = 100
 """Per operation and mode (operations with few inputs run out sooner): ~1,300 cases, ~20 s here."""
-NOMINAL_PERIOD_MS = 1000.0 / 30.0
 
 HOSTILE_BODIES: list[bytes] = [
     b"", b"{", b"null", b"[]", b'"x"', b"0", b"NaN", b'{"k": NaN}', b'{"k": Infinity}', b'{"k": -Infinity}',
@@ -50,9 +53,9 @@ RAW_TARGETS = [("PATCH", "/api/settings"), ("POST", "/api/input"), ("PUT", "/api
 
 @pytest.fixture(scope="module")
 def fuzz_env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ControlLoop, Any, Path]]:
-    """The loop (not started yet: the test starts it once the strategies are compiled) and its API."""
+    """The loop (on a simulated clock: the test steps it) and its API."""
     tmp = tmp_path_factory.mktemp("fuzz")
-    loop = ControlLoop(LoopConfig(task="waypoints", record_dir=tmp / "rec", auto_dpcc_after=None))
+    loop, _ = sim_loop(LoopConfig(task="waypoints", record_dir=tmp / "rec", auto_dpcc_after=None))
     # As serve builds it (token set), with schemathesis' Host "testserver" allowed.
     security = SecurityConfig(token=TOKEN, allowed_hosts=allowed_hosts_for("127.0.0.1", 80, ["testserver"]))
     app = create_app(loop, checkpoint_dir=tmp / "ckpt", security=security)
@@ -74,7 +77,9 @@ def _steer(case: Any) -> None:
 
 
 class Tally:
-    def __init__(self) -> None:
+    def __init__(self, step: Stepper | None = None) -> None:
+        self.step = step
+        """Steps the loop one tick after every request (None: no stepping)."""
         self.cases = 0
         self.by_status: Counter[int] = Counter()
         self.failures: list[str] = []
@@ -90,6 +95,8 @@ class Tally:
             return None
         self.cases += 1
         self.by_status[status] += 1
+        if self.step is not None:
+            self.step(1)
         if status >= 500:
             self.failures.append(f"{label}: {status}")
         elif 400 <= status < 500:
@@ -125,7 +132,8 @@ def _fuzz(loop: ControlLoop, strategies: list[tuple[str, Any]], examples: int, t
 
 def test_fuzz_the_api_from_its_schema(fuzz_env: tuple[ControlLoop, Any, Path]) -> None:
     loop, app, tmp = fuzz_env
-    idle = idle_cores()
+    assert isinstance(loop.clock, SimClock)
+    step = Stepper(loop, loop.clock)
     schema = schemathesis.openapi.from_asgi("/openapi.json", app, headers=AUTH)
     operations = [r.ok() for r in schema.get_all_operations()]
     assert len(operations) >= 20  # the whole API is in the schema
@@ -136,23 +144,11 @@ def test_fuzz_the_api_from_its_schema(fuzz_env: tuple[ControlLoop, Any, Path]) -
                 strategies.append((f"{mode.value} {op.method.upper()} {op.path}", op.as_strategy(generation_mode=mode)))
             except Exception:  # nothing to negate (no parameters, no body)
                 continue
-    # Compiling the schema into strategies takes seconds of CPU (and the GIL): do it, with a
-    # couple of cases per operation, before the loop starts, so its timing measures the fuzzing.
-    _fuzz(loop, strategies, 2, Tally())
-    # The fuzzer's own heap (hypothesis, schemathesis, compiled schemas: ~1e6 objects) makes each
-    # full garbage collection stop every thread, the loop's too, for 60-150 ms. That is the test
-    # harness, not the API (serve freezes its start-up heap the same way): freeze it.
-    gc.collect()
-    gc.freeze()
-    loop.start()
-    time.sleep(0.3)
-    tally = Tally()
+    step(10)
+    tally = Tally(step)
     ticks_before = loop.timing().ticks
     t0 = time.monotonic()
-    try:
-        _fuzz(loop, strategies, EXAMPLES_PER_OPERATION, tally)
-    finally:
-        gc.unfreeze()
+    _fuzz(loop, strategies, EXAMPLES_PER_OPERATION, tally)
 
     from schemathesis.python.asgi import get_client
 
@@ -180,28 +176,22 @@ def test_fuzz_the_api_from_its_schema(fuzz_env: tuple[ControlLoop, Any, Path]) -
     assert tally.cases >= 800
     assert tally.by_status[422] > 0 and sum(n for s, n in tally.by_status.items() if s < 300) > 0
 
-    # The loop survived, at rate: ticks still increasing, mean period on 33.3 ms.
-    time.sleep(0.5)
+    # The loop stepped through it all and still steps, at its rate: one tick per request
+    # answered, on the 30 Hz grid of its clock, and 30 more now.
     t1 = loop.timing()
-    time.sleep(1.0)
+    assert t1.ticks - ticks_before == tally.cases
+    assert t1.rate_hz == 30.0 and read_settings(loop)["rate_hz"] == 30.0
+    step(30)
     t2 = loop.timing()
-    assert loop._thread is not None and loop._thread.is_alive()
-    assert t2.ticks > t1.ticks > ticks_before
-    assert t2.rate_hz == 30.0
-    print(f"loop during fuzzing: period mean {t2.period_mean_ms:.2f} ms, lateness p99 {t2.lateness_p99_ms:.2f} ms, "
-          f"overruns {t2.overruns} of {t2.ticks} ticks")
-    if idle < MIN_IDLE_CORES:
-        pytest.skip(f"timing not asserted: only {idle:.2f} CPU cores were idle before the test (other work "
-                    f"running); measured period mean {t2.period_mean_ms:.2f} ms")
-    assert abs(t2.period_mean_ms - NOMINAL_PERIOD_MS) <= 0.05 * NOMINAL_PERIOD_MS, t2
+    assert t2.ticks == t1.ticks + 30
+    assert t2.period_mean_ms == pytest.approx(1000.0 / 30.0)
 
 
 def test_a_tiny_alpha_is_refused_and_changes_nothing(tmp_path: Path) -> None:
     """Found by the fuzzer: PATCH {"k": 0.5, "alpha": 5e-324} answers 500 and changes k."""
     from fastapi.testclient import TestClient
 
-    loop = ControlLoop(LoopConfig(task="waypoints", record_dir=None, auto_dpcc_after=None))
-    loop.start()
+    loop, _ = sim_loop(LoopConfig(task="waypoints", record_dir=None, auto_dpcc_after=None))
     try:
         client = TestClient(create_app(loop), raise_server_exceptions=False)
         before = read_settings(loop)

@@ -24,6 +24,7 @@ def _load_test_module():  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.slow
+@pytest.mark.exclusive  # its timing assertions measure the machine: no other test beside it (tests/conftest.py)
 def test_fifty_clients_for_ten_seconds(tmp_path: Path) -> None:
     idle = idle_cores()
     res = _load_test_module().run_load(duration_s=10.0, clients=50, record_dir=tmp_path / "rec")
