@@ -1,13 +1,18 @@
 """SIGKILL ``python -m app serve`` mid-session: the recording loses at most the last ~1 s,
 and ``--resume`` restores the learner from the checkpoint exactly.
 
-1. serve (checkpoint every 1 s) runs ~6 s; the test reads ``/api/state`` and kills it
-   with SIGKILL at once.
+1. serve (checkpoint every 1 s) runs ~6 s; the test reads ``/api/state``, freezes the
+   process (SIGSTOP: every thread stops where it is) and kills it with SIGKILL. It
+   kills at a moment when the checkpoint on disk is no newer than the step the API
+   reported and the recording on disk already holds a step after the checkpoint's
+   (else it lets the process go on for 0.2 s and tries again): the checks below are
+   then exact, whatever the machine's load did to the threads' timing.
 2. ``session.mcap`` (and ``steps.csv``) read back; the rows missing relative to the
    step count the API reported just before the kill are at most ~1 s worth.
-3. The checkpoint left on disk, loaded offline into a Session, predicts at the
-   kill-time angles close to what the live learner predicted (it is at most ~1 s
-   older than the learner at the kill).
+3. The checkpoint left on disk is at most ~1 s behind and is exactly the live
+   learner at its step: loaded offline into a Session, it predicts at that step's
+   recorded angles the recorded prediction, and replaying the recorded angles after
+   it reproduces every recorded prediction (a fresh learner does not).
 4. serve ``--resume`` runs ~2 s and is stopped cleanly. Replaying its recorded
    angles offline through a Session loaded from the same checkpoint reproduces
    every recorded prediction and ends at the weights of the resumed process's
@@ -126,6 +131,32 @@ def _session_dirs(rec: Path) -> list[Path]:
     return sorted(p for p in rec.glob("session-*") if (p / "session.mcap").exists())
 
 
+def _checkpoint_step(path: Path) -> int:
+    with np.load(path) as z:
+        return int(json.loads(bytes(z["meta"]).decode())["step"])
+
+
+def _freeze_when_consistent(proc: subprocess.Popen[Any], base: str, ck: Path, rec: Path,
+                            timeout_s: float = 30.0) -> dict[str, Any]:
+    """SIGSTOP serve at a moment when the checkpoint on disk is no newer than the step
+    ``/api/state`` reported just before and the recording holds a row after the
+    checkpoint's step; that state. (The process, not the loop, is waited for: it is a
+    real serve on the real clock.)"""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        state = _get_json(f"{base}/api/state")
+        os.kill(proc.pid, signal.SIGSTOP)
+        dirs = _session_dirs(rec)
+        if ck.exists() and dirs:
+            n_ck = _checkpoint_step(ck)
+            rows = len(read_mcap(dirs[0] / "session.mcap")[0])
+            if n_ck <= int(state["step"]) and rows > n_ck:
+                return state
+        os.kill(proc.pid, signal.SIGCONT)
+        assert time.monotonic() < deadline, "no consistent moment to kill serve"
+        time.sleep(0.2)
+
+
 @pytest.mark.slow
 def test_sigkill_loses_at_most_a_second_and_resume_restores_the_learner(tmp_path: Path) -> None:
     ck = tmp_path / "ck.npz"
@@ -141,8 +172,8 @@ def test_sigkill_loses_at_most_a_second_and_resume_restores_the_learner(tmp_path
     proc = _start(common, log1)
     try:
         _wait_healthy(base, proc, log1)
-        time.sleep(RUN_S)
-        state = _get_json(f"{base}/api/state")
+        time.sleep(RUN_S)  # serve runs on the real clock: let it record and checkpoint for a while
+        state = _freeze_when_consistent(proc, base, ck, rec)
         os.kill(proc.pid, signal.SIGKILL)
         assert proc.wait(timeout=10) == -signal.SIGKILL
     finally:
@@ -165,22 +196,28 @@ def test_sigkill_loses_at_most_a_second_and_resume_restores_the_learner(tmp_path
     assert lost <= RATE_HZ * 1.0 + 1, f"{lost} rows lost on SIGKILL"
     assert reported - len(csv_rows) <= RATE_HZ * 1.0 + 1
 
-    # 3. The checkpoint on disk is at most ~1 s behind and predicts like the live learner did.
-    with np.load(kill_ck) as z:
-        meta = json.loads(bytes(z["meta"]).decode())
-    behind = reported - int(meta["step"])
+    # 3. The checkpoint on disk is at most ~1 s behind and is the live learner at its step:
+    # it predicts the recorded prediction of its last step, and the steps recorded after it
+    # replay from it exactly. The recorded prediction of step i is made by the weights after
+    # step i's update, which is what a checkpoint written after step i holds.
+    n_ck = _checkpoint_step(kill_ck)
+    behind = reported - n_ck
     assert 0 <= behind <= RATE_HZ * 1.0 + 5, f"checkpoint {behind} steps behind the kill"
-    q_kill = np.array(state["angles_rad"])
-    p_kill = np.array(state["prediction_rad"])
+    assert len(steps) > n_ck >= 1  # the moment of the kill was chosen so (see _freeze_when_consistent)
+    last = steps[n_ck - 1]
     s_ck, _ = _offline_session(kill_ck)
-    p_ck = s_ck.td.predict(s_ck.features(q_kill), assume_unique=True)
+    p_ck = s_ck.td.predict(s_ck.features(np.array(last["angle_rad"])), assume_unique=True)
+    np.testing.assert_allclose(p_ck, last["prediction_rad"], rtol=0, atol=1e-9)
+    after, _ = _replay(kill_ck, steps[n_ck:])
+    np.testing.assert_allclose(after, np.array([r["prediction_rad"] for r in steps[n_ck:]]), rtol=0, atol=1e-9)
     s_fresh, _ = _offline_session(None)
-    p_fresh = s_fresh.td.predict(s_fresh.features(q_kill), assume_unique=True)
-    err_ck, err_fresh = float(np.abs(p_ck - p_kill).max()), float(np.abs(p_fresh - p_kill).max())
-    print(f"prediction at the kill: live {p_kill.round(4)}, from the checkpoint {p_ck.round(4)} "
-          f"(max diff {err_ck:.4f} rad; a fresh learner: {err_fresh:.4f} rad); checkpoint {behind} steps behind")
-    assert err_ck < 0.1, err_ck
-    assert err_ck < 0.5 * err_fresh
+    p_fresh = s_fresh.td.predict(s_fresh.features(np.array(last["angle_rad"])), assume_unique=True)
+    assert float(np.abs(p_fresh - np.array(last["prediction_rad"])).max()) > 1e-3  # the check can fail
+    q_kill, p_kill = np.array(state["angles_rad"]), np.array(state["prediction_rad"])
+    err_kill = float(np.abs(s_ck.td.predict(s_ck.features(q_kill), assume_unique=True) - p_kill).max())
+    print(f"checkpoint {behind} steps behind the kill: its step ({n_ck}) and the {len(steps) - n_ck} recorded after "
+          f"it replay exactly; at the kill-time angles it differs from the live learner by {err_kill:.4f} rad "
+          "(the learning of those steps)")
 
     # 4. Resume; stop cleanly; replay offline from the same checkpoint: identical learner.
     log2 = tmp_path / "serve2.log"
