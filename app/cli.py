@@ -12,7 +12,15 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from app.experiment.runner import ExperimentConfig
 
-from app.core.paths import check_output_dir, check_output_file
+from app.core.paths import check_output_dir
+from app.experiment.session_commands import (
+    add_replay_parsers,
+    add_report_parser,
+    refuse as _refuse,
+    run_export,
+    run_replay,
+    run_report,
+)
 
 __all__ = ["main"]
 
@@ -133,22 +141,6 @@ def _serve_parser(sub: argparse._SubParsersAction) -> None:
     add_serve_arguments(p)
 
 
-def _replay_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="re-run a recorded session's angles through the learner offline and plot it")
-    p.add_argument("session", type=Path, help="a session folder (runs/sessions/...) or its session.mcap / steps.csv")
-    p.add_argument("--task", default=None, help="the session's task layout: reproduce the live feature range exactly")
-    from app.learning.settings import LEARNER_FIELDS
-
-    p.add_argument("--gamma", default=0.95, **LEARNER_FIELDS["gamma"].cli())
-    p.add_argument("--lambda", dest="lambda_", default=0.95, **LEARNER_FIELDS["lambda_"].cli())
-    p.add_argument("--alpha", default=0.3, **LEARNER_FIELDS["alpha"].cli())
-    p.add_argument("--out", type=Path, default=None, help="PNG path (default: <session>/replay.png)")
-    q = sub.add_parser("export", help="export a recorded session's per-step log as CSV or Parquet")
-    q.add_argument("session", type=Path)
-    q.add_argument("--format", choices=("csv", "parquet"), default="csv")
-    q.add_argument("--out", type=Path, required=True)
-
-
 def _sweep_parser(sub: argparse._SubParsersAction) -> None:
     from app.sweep.cli import add_sweep_arguments
 
@@ -156,82 +148,6 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:
         "sweep", help="many headless experiments over a grid of settings (local pool or Ray), resumable",
         description="Every cell is one headless experiment; results.csv/.parquet, summary.csv/.json and plots "
         "go to --out. See docs/sweeps.md."))
-
-
-def _report_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="Table I, the figures and the settings of a recorded live session, as HTML",
-                       description="Reads a recorded session folder (runs/sessions/<session>/) and writes "
-                       "index.html (Table I per phase, per circuit with its k and mode, the settings timeline, "
-                       "the figures) and summary.json.")
-    p.add_argument("session", type=Path, help="a session folder (runs/sessions/...)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: <session>/report)")
-
-
-def _run_report(args: argparse.Namespace) -> int:
-    from app.experiment.report import write_report
-
-    try:  # write_report checks the session folder, then the output folder, before any work
-        index = write_report(args.session, args.out)
-    except ValueError as e:
-        return _refuse(str(e))
-    print(f"wrote {index} and {index.parent / 'summary.json'}")
-    return 0
-
-
-def _refuse(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
-    return 2
-
-
-def _run_replay(args: argparse.Namespace) -> int:
-    from app.experiment.replay import plot_replay, replay
-    from app.learning.settings import LearnerSettings
-
-    try:
-        LearnerSettings(gamma=(args.gamma,), lambda_=args.lambda_, alpha=args.alpha)
-    except ValueError as e:
-        return _refuse(str(e))
-    if not args.session.exists():
-        return _refuse(f"no such session log: {args.session}")
-    base = args.session if args.session.is_dir() else args.session.parent
-    out_png = args.out or base / "replay.png"
-    problem = check_output_file(out_png)
-    if problem:
-        return _refuse(problem)
-    try:
-        lo = hi = None
-        if args.task:
-            from app.tasks import load_task
-
-            t = load_task(args.task)
-            lo, hi = t.lo_rad, t.hi_rad
-        res = replay(args.session, lo_rad=lo, hi_rad=hi, gamma=args.gamma, lambda_=args.lambda_, alpha=args.alpha)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    out = plot_replay(res, out_png)
-    print(f"replayed {len(res['t_s'])} steps of {res['source']}")
-    for j in res["joints"]:
-        print(f"  {j}: NRMSE vs ideal outcome: live {res['nrmse_live'][j]:.3f}, replayed {res['nrmse_replayed'][j]:.3f}")
-    print(f"wrote {out}")
-    return 0
-
-
-def _run_export(args: argparse.Namespace) -> int:
-    from app.experiment.replay import export
-
-    if not args.session.exists():
-        return _refuse(f"no such session log: {args.session}")
-    problem = check_output_file(args.out)
-    if problem:
-        return _refuse(problem)
-    try:
-        out = export(args.session, args.out, args.format)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(f"wrote {out}")
-    return 0
 
 
 def _print_table(summary: dict) -> None:
@@ -373,9 +289,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     _experiment_parser(sub)
     _compare_parser(sub)
-    _replay_parser(sub)
+    add_replay_parsers(sub)
     _sweep_parser(sub)
-    _report_parser(sub)
+    add_report_parser(sub)
     try:
         _serve_parser(sub)
     except ImportError:  # the live system is optional for headless use
@@ -386,15 +302,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "compare":
         return _run_compare(args)
     if args.command == "replay":
-        return _run_replay(args)
+        return run_replay(args)
     if args.command == "export":
-        return _run_export(args)
+        return run_export(args)
     if args.command == "sweep":
         from app.sweep.cli import run_sweep_command
 
         return run_sweep_command(args)
     if args.command == "report":
-        return _run_report(args)
+        return run_report(args)
     if args.command == "serve":
         from app.live.serve import run_serve
 

@@ -106,7 +106,8 @@ def test_every_api_setting_has_a_field() -> None:
 
 def _cli_actions() -> list[tuple[str, argparse.Action]]:
     """(command, action) for every option of ``experiment``, ``replay`` and ``serve``."""
-    from app.cli import _experiment_parser, _replay_parser, _serve_parser
+    from app.cli import _experiment_parser, _serve_parser
+    from app.experiment.session_commands import add_replay_parsers as _replay_parser
 
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command")
