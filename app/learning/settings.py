@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from app.core.fields import FieldSpec, FieldTable
 
-__all__ = ["LearnerSettings", "LEARNER_FIELDS"]
+__all__ = ["LearnerSettings", "LEARNER_FIELDS", "public_name", "public_names"]
 
 LEARNER_FIELDS = FieldTable((
     FieldSpec("gamma", float, lo=0.0, hi=1.0, hi_open=True, step=0.001, per_joint=True,
@@ -19,6 +20,17 @@ LEARNER_FIELDS = FieldTable((
 ))
 """Range of every learner setting: the one definition the dataclass, the API schema,
 the CLI and the dashboard derive theirs from (:mod:`app.core.fields`)."""
+
+
+def public_name(name: str) -> str:
+    """How the API, the recordings and the CLI spell setting ``name``: ``lambda_`` (a Python
+    keyword with a trailing underscore) is ``lambda``; every other name is itself."""
+    return LEARNER_FIELDS[name].public_name if name in LEARNER_FIELDS else name
+
+
+def public_names(values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` keyed by :func:`public_name` (settings of other layers pass through)."""
+    return {public_name(k): v for k, v in values.items()}
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ from app.control.controller import UserInput
 from app.control.settings import ControlSettings, Mode, paper_k
 from app.core.clock import Clock, RealClock
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
-from app.learning.settings import LearnerSettings
+from app.learning.settings import LearnerSettings, public_names
 from app.live.commands import CommandQueue
 from app.live.emg_calibration import EmgCalibration, open_emg
 from app.live.input_arbiter import (
@@ -145,10 +145,9 @@ class ControlLoop:
             folder = self._record_folder(stamp, plan)
             self.recorder = Recorder(folder, task.joints, clock=self.clock)
             # What a report needs to read the recording alone: the task and the settings at its start.
-            lrn = {("lambda" if k == "lambda_" else k): v for k, v in self.session.learner_settings.to_dict().items()}
             self.recorder.event(SessionEvent("settings", self.clock.now(), self.session.step_index, "start", {
                 "task": task.name, "task_kind": task.kind, "arm": self.arm_config.name,
-                **self.session.control.to_dict(), **lrn}))
+                **self.session.control.to_dict(), **public_names(self.session.learner_settings.to_dict())}))
 
     def _record_folder(self, stamp: str, plan: SessionPlan | None) -> Path:
         """The plan's folder (:meth:`SessionPlan.record_folder`), else ``session-<time>-NN``."""

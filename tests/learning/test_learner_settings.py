@@ -46,3 +46,10 @@ def test_replace_and_to_dict() -> None:
     s = LearnerSettings().replace(lambda_=0.5, learning=False)
     assert s.lambda_ == 0.5 and s.learning is False and s.alpha == 0.3
     assert s.to_dict() == {"gamma": [0.95], "lambda_": 0.5, "alpha": 0.3, "learning": False}
+
+
+def test_public_names_spell_lambda_as_the_api_and_recordings_do() -> None:
+    from app.learning.settings import public_name, public_names
+
+    assert public_name("lambda_") == "lambda" and public_name("gamma") == "gamma" and public_name("k") == "k"
+    assert public_names({"lambda_": 0.9, "alpha": 0.3, "mode": "tpc"}) == {"lambda": 0.9, "alpha": 0.3, "mode": "tpc"}
