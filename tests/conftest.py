@@ -9,7 +9,10 @@ halve the wall time; the options are set here and not in ``addopts`` so that
 * **Groups.** Tests that share a fixture wider than one test (module, class or
   package scope: one browser, one Ray instance, one experiment run) are put in one
   ``xdist_group``, so the fixture is built once, on one worker. Every browser test is
-  in the group ``browser``: one software-rendered Chromium at a time.
+  in the group ``browser``: one software-rendered Chromium at a time. A module may
+  name its group itself (``pytestmark = pytest.mark.xdist_group(...)``): the API fuzz
+  test joins ``browser`` because 40 s of CPU-bound fuzzing beside Chromium starved
+  the input page's timers (its input went stale, the deadman held the arm).
 * **Order.** On the workers, the browser group and the other grouped or ``slow``
   modules come first (the longest work starts at once; the many short tests fill in
   behind). Modules stay contiguous, so module fixtures are built once either way.
@@ -65,7 +68,11 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def _group(item: pytest.Item) -> str | None:
-    """The xdist group of ``item``: ``browser``, or the node that owns its widest shared fixture."""
+    """The xdist group of ``item``: the one it names (``xdist_group``), ``browser``, or the
+    node that owns its widest shared fixture."""
+    named = item.get_closest_marker("xdist_group")
+    if named is not None:
+        return str(named.args[0] if named.args else named.kwargs.get("name", "default"))
     if item.get_closest_marker("browser"):
         return "browser"
     info = getattr(item, "_fixtureinfo", None)
@@ -96,7 +103,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     rank: dict[str, int] = {}
     for item in items:
         group = _group(item)
-        if group is not None:
+        if group is not None and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(group))
         module = item.nodeid.split("::", 1)[0]
         r = 0 if group == "browser" else 1 if group is not None or item.get_closest_marker("slow") else 2
