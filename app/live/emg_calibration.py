@@ -29,7 +29,7 @@ from app.core.fields import FieldSpec, FieldTable
 if TYPE_CHECKING:
     from app.live.loop_config import LoopConfig
 
-__all__ = ["EmgCalibration", "EmgPhase", "PHASES", "EMG_CALIBRATION_FIELDS", "open_emg"]
+__all__ = ["EmgCalibration", "EmgPhase", "PHASES", "EMG_CALIBRATION_FIELDS", "LoopEmg", "open_emg"]
 
 EmgPhase = Literal["rest", "contraction"]
 PHASES: tuple[str, ...] = get_args(EmgPhase)
@@ -96,6 +96,48 @@ class EmgCalibration:
                 state["done"] = []
         self.state = state
         return dict(state)
+
+
+class LoopEmg:
+    """The loop's EMG: its input (None when none is configured) and the calibration routine.
+
+    Every method runs on the loop thread; :attr:`state` may be read from any."""
+
+    _NONE = "no EMG input configured (serve --emg-calibration ...)"
+
+    def __init__(self, emg: Any | None, save_to: Path | None = None) -> None:
+        self.input = emg
+        """An :class:`app.inputs.emg.EmgInput`, or None."""
+        self.calibration = None if emg is None else EmgCalibration(emg, save_to)
+
+    @property
+    def state(self) -> dict[str, Any]:
+        """Progress of the calibration routine (for the API and dashboard)."""
+        return {"recording": None, "done": []} if self.calibration is None else self.calibration.state
+
+    def select(self) -> None:
+        """EMG becomes the input source: stale buffered samples are dropped (ValueError: no EMG)."""
+        if self.input is None:
+            raise ValueError(self._NONE)
+        self.input.source.pull()
+        self.input.decoder.reset()
+
+    def start_calibration(self, phase: str, seconds: float, now_s: float) -> None:
+        """Record ``seconds`` of one phase from ``now_s`` (ValueError: no EMG, a bad phase or duration)."""
+        if self.calibration is None:
+            raise ValueError(self._NONE)
+        self.calibration.start(phase, seconds, now_s)
+
+    def tick(self, now_s: float) -> tuple[dict[str, Any] | None, bool]:
+        """(the new state when a phase has just finished, else None; whether a phase records:
+        then EMG must not drive the arm)."""
+        if self.calibration is None:
+            return None, False
+        return self.calibration.tick(now_s), self.calibration.busy
+
+    def close(self) -> None:
+        if self.input is not None:
+            self.input.close()
 
 
 def open_emg(config: LoopConfig) -> Any:

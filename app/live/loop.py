@@ -20,9 +20,11 @@ the thin owner that wires parts with one job each:
 * the recorder (:mod:`app.live.recorder`) and checkpoints (:mod:`app.session.checkpoint`).
 
 What stays here is what only the owner can decide: the step itself (input, session
-step, the automatic switch to DPCC after ``auto_dpcc_after`` circuits, recording,
-publishing, checkpoints) and the operations that replace parts: a new task (a new
-session), a new backend (:meth:`Session.with_backend`: the learner is kept).
+step, the automatic switch to DPCC after ``auto_dpcc_after`` circuits, a plan's
+progress, recording, publishing, checkpoints) and the operations that replace parts: a
+new task (a new session, also the one a clinician's plan starts), a new backend
+(:meth:`Session.with_backend`: the learner is kept). The plan's start, pause and stop
+are :mod:`app.live.session_service`.
 Nothing outside the loop thread touches the learner's arrays.
 """
 
@@ -47,7 +49,7 @@ from app.core.clock import Clock, RealClock
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.settings import LearnerSettings, public_names
 from app.live.commands import CommandQueue
-from app.live.emg_calibration import EmgCalibration, open_emg
+from app.live.emg_calibration import LoopEmg, open_emg
 from app.live.input_arbiter import (
     INPUT_FIELDS,
     INPUT_SOURCES,
@@ -95,8 +97,8 @@ class ControlLoop:
             **backend_options(config.backend, config.backend_options))
         place_sim_arm(self.backend, self.arm_config, task)
         self.backend.connect()
-        self.emg = self._make_emg(config) if config.emg_calibration is not None else None
-        self._emg_cal = None if self.emg is None else EmgCalibration(self.emg, config.emg_calibration)
+        self._emg = LoopEmg(self._make_emg(config) if config.emg_calibration is not None else None,
+                            config.emg_calibration)
         self.auto_dpcc_after = config.auto_dpcc_after
         self.running = True
         self.commands = CommandQueue()
@@ -199,23 +201,23 @@ class ControlLoop:
 
     # -- EMG -------------------------------------------------------------------------
     @property
+    def emg(self) -> Any:
+        """The EMG input (:class:`app.inputs.emg.EmgInput`), or None when none is configured."""
+        return self._emg.input
+
+    @property
     def emg_calibration_state(self) -> dict[str, Any]:
         """Progress of the EMG calibration routine (for the API and dashboard)."""
-        return {"recording": None, "done": []} if self._emg_cal is None else self._emg_cal.state
+        return self._emg.state
 
     def select_emg(self) -> None:
         """Make EMG the input source (on the loop thread): stale buffered samples are dropped."""
-        if self.emg is None:
-            raise ValueError("no EMG input configured (serve --emg-calibration ...)")
-        self.emg.source.pull()
-        self.emg.decoder.reset()
+        self._emg.select()
 
     def start_emg_calibration(self, phase: str, seconds: float) -> None:
         """Record ``seconds`` of EMG for one calibration phase (on the loop thread; see
         :mod:`app.live.emg_calibration`). While it records, EMG does not drive the arm."""
-        if self._emg_cal is None:
-            raise ValueError("no EMG input configured (serve --emg-calibration ...)")
-        self._emg_cal.start(phase, seconds, self.clock.now())
+        self._emg.start_calibration(phase, seconds, self.clock.now())
 
     # -- reading ----------------------------------------------------------------------
     @property
@@ -236,12 +238,9 @@ class ControlLoop:
         self.run_pending()
         s = self.session
         now = self.clock.now()
-        emg_busy = False
-        if self._emg_cal is not None:
-            done = self._emg_cal.tick(now)
-            if done is not None:
-                s.events.append(SessionEvent("settings", now, s.step_index, "emg calibration", done))
-            emg_busy = self._emg_cal.busy
+        done, emg_busy = self._emg.tick(now)
+        if done is not None:
+            s.events.append(SessionEvent("settings", now, s.step_index, "emg calibration", done))
         if self.running:
             inp, age = self.inputs.read(now, sim=lambda: self.user.act(now, s.angles, s.state.attended),
                                         emg=self.emg, emg_busy=emg_busy)
@@ -364,19 +363,21 @@ class ControlLoop:
             self.backend.disconnect()
         if self.recorder is not None:
             self.recorder.close()
-        if self.emg is not None:
-            self.emg.close()
+        self._emg.close()
 
     # -- operations (call on the loop thread via call()) ---------------------------------
-    def set_task(self, name: str) -> None:
+    def set_task(self, name: str, *, plan: SessionPlan | None = None) -> None:
         """Switch task/layout: a new session (the learner starts fresh: the feature
-        normalisation depends on the task's joint range)."""
-        task = load_task(name)
+        normalisation depends on the task's joint range). For a clinician's ``plan``
+        (:func:`app.live.session_service.start_session`) the session starts in the plan's
+        mode, switches to DPCC after its training circuits and is recorded in its folder."""
+        task = load_task(name)  # a bad name: nothing changed
         place_sim_arm(self.backend, self.arm_config, task)
         s = self.session
-        self._build_session(task, s.control.replace(mode=self._start_mode(), k=self._default_k(task)),
-                            s.learner_settings)
-        self.auto_dpcc_after = self.config.auto_dpcc_after
+        mode = self._start_mode() if plan is None else plan.protocol.start_mode
+        self._build_session(task, s.control.replace(mode=mode, k=self._default_k(task)), s.learner_settings,
+                            plan=plan)
+        self.auto_dpcc_after = self.config.auto_dpcc_after if plan is None else plan.protocol.switch_after
 
     def set_backend(self, backend: str, arm: str | None = None, options: dict[str, Any] | None = None) -> None:
         """Switch arm backend (and arm model) at a step boundary; the learner is kept
@@ -389,40 +390,6 @@ class ControlLoop:
         self.arm_config = arm_cfg
         self._build_session(s.task, s.control, s.learner_settings, session=s.with_backend(self.backend))
         self.config = replace(self.config, backend=backend, arm=arm_cfg.name, backend_options=opts)
-
-    def start_plan(self, plan: SessionPlan) -> SessionPlan:
-        """Start a clinician's session: a new session on ``plan.task`` (the learner starts
-        fresh), recorded under the participant's folder, TPC training for
-        ``train_circuits`` then DPCC, stopping after the last assisted circuit."""
-        task = load_task(plan.task)  # a bad name: nothing changed
-        starting = plan.started()
-        place_sim_arm(self.backend, self.arm_config, task)
-        s = self.session
-        self._build_session(task, s.control.replace(mode=plan.protocol.start_mode, k=self._default_k(task)),
-                            s.learner_settings, plan=starting)
-        self.auto_dpcc_after = plan.protocol.switch_after
-        self.running = True
-        # One assignment: readers on other threads see the old plan or the whole new one.
-        self.plan = starting.with_(folder=None if self.recorder is None else str(self.recorder.folder))
-        self.session.events.append(SessionEvent("settings", self.clock.now(), self.session.step_index,
-                                                "protocol start", self.plan.to_dict()))
-        return self.plan
-
-    def pause_plan(self, paused: bool) -> SessionPlan:
-        """Pause (the arm holds) or resume a running plan."""
-        if self.plan is None:
-            raise ValueError("no session is under way: start one first")
-        self.plan = self.plan.paused(paused)
-        self.running = not paused
-        return self.plan
-
-    def stop_plan(self) -> SessionPlan:
-        """End the plan early (the arm holds; the recording stays open until the next session)."""
-        if self.plan is None:
-            raise ValueError("no session to stop")
-        self.plan = self.plan.stopped()
-        self.running = False
-        return self.plan
 
     def reset_task(self) -> None:
         self.session.task.reset()

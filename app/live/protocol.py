@@ -3,7 +3,7 @@
 The paper's protocol is a block of TPC training circuits (the learner learns while
 the person drives one joint at a time) followed by a block of DPCC ("assisted")
 circuits, learning on throughout. :class:`SessionPlan` is that protocol as data plus
-its state; the control loop owns it (:meth:`app.live.loop.ControlLoop.start_plan`)
+its state; the control loop owns it (started by :func:`app.live.session_service.start_session`)
 and advances it when a circuit ends: after ``train_circuits`` it switches to DPCC,
 after ``train_circuits + assisted_circuits`` it stops the task (the arm holds) and
 the plan is ``done``. The plan's own rules (which state follows which, the mode it

@@ -1,7 +1,9 @@
 """What the dashboard and ``/api/session`` share about a clinician's session.
 
 * :func:`start_session`, :func:`pause_session`, :func:`stop_session`: the plan's
-  operations, run on the loop thread (:mod:`app.live.protocol`);
+  operations (its rules: :mod:`app.live.protocol`), run on the loop thread between two
+  steps: a start is a new session (:meth:`ControlLoop.set_task` with the plan), and
+  the loop then advances the plan as circuits end;
 * :func:`guidance` : the "what to do now" line for the current snapshot
   (:mod:`app.live.guidance`; the task layout is read once per session);
 * :func:`make_report`: the report of the current recording, written by
@@ -19,6 +21,7 @@ from typing import Any
 from app.live.guidance import next_step
 from app.live.loop import ControlLoop, Snapshot
 from app.live.protocol import Protocol, SessionPlan
+from app.session.session import SessionEvent
 from app.tasks import available_layouts
 
 __all__ = ["start_session", "pause_session", "stop_session", "guidance", "make_report", "last_report",
@@ -42,17 +45,50 @@ def start_session(loop: ControlLoop, *, participant: str, session: str, task: st
     plan = SessionPlan(participant=participant, session=session, task=task,
                        protocol=Protocol(train_circuits, assisted_circuits))
     current = loop.plan
-    if current is not None and current.state in ("running", "paused"):
+    if current is not None and current.under_way:
         raise ValueError(f"session {current.participant}/{current.session} is under way: stop it first")
-    return loop.call(lambda: loop.start_plan(plan), _LOOP_TIMEOUT_S)
+    return loop.call(lambda: _start(loop, plan), _LOOP_TIMEOUT_S)
 
 
 def pause_session(loop: ControlLoop, paused: bool) -> SessionPlan:
-    return loop.call(lambda: loop.pause_plan(paused), _LOOP_TIMEOUT_S)
+    """Pause (the arm holds) or resume the plan under way (ValueError: none is)."""
+    return loop.call(lambda: _pause(loop, paused), _LOOP_TIMEOUT_S)
 
 
 def stop_session(loop: ControlLoop) -> SessionPlan:
-    return loop.call(loop.stop_plan, _LOOP_TIMEOUT_S)
+    """End the plan early (the arm holds; the recording stays open until the next session)."""
+    return loop.call(lambda: _stop(loop), _LOOP_TIMEOUT_S)
+
+
+# -- on the loop thread -------------------------------------------------------------------
+def _start(loop: ControlLoop, plan: SessionPlan) -> SessionPlan:
+    """A new session on ``plan.task`` (the learner starts fresh), recorded under the
+    participant's folder, TPC training for ``train_circuits`` then DPCC; the loop stops
+    the task after the last assisted circuit."""
+    starting = plan.started()
+    loop.set_task(plan.task, plan=starting)
+    loop.set_running(True)
+    # One assignment: readers on other threads see the old plan or the whole new one.
+    loop.plan = starting.with_(folder=None if loop.recorder is None else str(loop.recorder.folder))
+    s = loop.session
+    s.events.append(SessionEvent("settings", loop.clock.now(), s.step_index, "protocol start", loop.plan.to_dict()))
+    return loop.plan
+
+
+def _pause(loop: ControlLoop, paused: bool) -> SessionPlan:
+    if loop.plan is None:
+        raise ValueError("no session is under way: start one first")
+    loop.plan = loop.plan.paused(paused)
+    loop.set_running(not paused)
+    return loop.plan
+
+
+def _stop(loop: ControlLoop) -> SessionPlan:
+    if loop.plan is None:
+        raise ValueError("no session to stop")
+    loop.plan = loop.plan.stopped()
+    loop.set_running(False)
+    return loop.plan
 
 
 def _layout(loop: ControlLoop) -> dict[str, Any]:

@@ -40,6 +40,7 @@ Image = pytest.importorskip("PIL.Image")
 from app.live.api import create_app  # noqa: E402
 from app.live.dashboard import Dashboard  # noqa: E402
 from app.live.loop import ControlLoop, LoopConfig  # noqa: E402
+from app.live.session_service import stop_session  # noqa: E402
 from app.live.settings import apply_settings, read_settings  # noqa: E402
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -435,7 +436,8 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
     the page to the first circuit (real seconds, with the loop's clock at
     :data:`E2E_CLOCK_RATE` times real time)."""
     loop = system.loop
-    loop.call(lambda: loop.stop_plan() if loop.plan is not None else None)
+    if loop.plan is not None:
+        stop_session(loop)
     apply_settings(loop, {"input_source": "sim"})
     context = browser.new_context(viewport={"width": 1366, "height": 768})  # type: ignore[attr-defined]
     system.clock.set_rate(E2E_CLOCK_RATE)
