@@ -302,6 +302,13 @@ def input_page(system: System, browser: object) -> Iterator[object]:
         context.close()
 
 
+def _why_still(system: System) -> str:
+    """What the loop saw, for a failure message: a latched fault, the input's source and age."""
+    s = system.loop.snapshot
+    return (f"fault={s.fault!r} input_source={s.input_source} input_age_s={s.input_age_s} running={s.running} "
+            f"timing: overruns {s.timing.overruns} of {s.timing.ticks} ticks")
+
+
 def _attended(system: System) -> tuple[int, float]:
     s = system.loop.snapshot
     return s.attended_index, s.angles_rad[s.attended_index]
@@ -342,7 +349,7 @@ class TestInputPage:
         hi, lo = system.loop.session.task.hi_rad[i], system.loop.session.task.lo_rad[i]
         key = "ArrowUp" if before < (hi + lo) / 2 else "ArrowDown"
         page.keyboard.down(key)  # type: ignore[attr-defined]
-        assert wait_for(lambda: abs(_attended(system)[1] - before) > 0.01, 3.0)
+        assert wait_for(lambda: abs(_attended(system)[1] - before) > 0.01, 3.0), _why_still(system)
         page.evaluate("window.dispatchEvent(new Event('blur'))")  # type: ignore[attr-defined]
         time.sleep(0.4)
         held = _attended(system)[1]
@@ -356,7 +363,7 @@ class TestInputPage:
         page.locator("#pad").click()  # type: ignore[attr-defined]
         i, _ = _attended(system)
         page.keyboard.press("Space")  # type: ignore[attr-defined]
-        assert wait_for(lambda: _attended(system)[0] != i, 3.0)
+        assert wait_for(lambda: _attended(system)[0] != i, 3.0), _why_still(system)
         name = system.loop.snapshot.attended
         assert wait_for(lambda: page.locator("#attended").text_content() == name.replace("_", " "), 3.0)  # type: ignore[attr-defined]
         assert wait_for(lambda: name.replace("_", " ") in page.evaluate("window.__spoken"), 3.0)  # type: ignore[attr-defined]
