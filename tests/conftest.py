@@ -9,18 +9,19 @@ halve the wall time; the options are set here and not in ``addopts`` so that
 * **Groups.** Tests that share a fixture wider than one test (module, class or
   package scope: one browser, one Ray instance, one experiment run) are put in one
   ``xdist_group``, so the fixture is built once, on one worker. Every browser test is
-  in the group ``browser``: one software-rendered Chromium at a time. A module may
-  name its group itself (``pytestmark = pytest.mark.xdist_group(...)``): the API fuzz
-  test joins ``browser`` because 40 s of CPU-bound fuzzing beside Chromium starved
-  the input page's timers (its input went stale, the deadman held the arm).
+  in the group ``browser``: one software-rendered Chromium at a time. (A test that
+  names an ``xdist_group`` itself keeps it.)
 * **Order.** On the workers, the browser group and the other grouped or ``slow``
   modules come first (the longest work starts at once; the many short tests fill in
   behind). Modules stay contiguous, so module fixtures are built once either way.
 * **Exclusive tests.** A test marked ``exclusive`` (it asserts real-time behaviour
-  of the whole machine, e.g. the loop's period under 50 clients) runs while no
-  other worker runs a test: it takes a turnstile lock and then an exclusive lock
-  that every other test holds shared (``fcntl.flock``; the turnstile keeps the
-  exclusive test from waiting forever behind a stream of short ones).
+  of the whole machine, e.g. the loop's period under 50 clients, and loads the
+  machine while it does) runs before everything else, alone: such tests are sorted
+  first, run one at a time (``fcntl.flock``), and every other test waits until all
+  of them are done (a file per finished one in the run's temporary folder). Waiting
+  for "no other test running" would not do: the browser tests' loop and Chromium run
+  between their tests too, and 50 clients hammering the machine beside them made the
+  live simulated arm miss its commands.
 
 ``-p no:xdist`` (or ``-n 0``) runs everything in one process as before, ``-n N`` on N
 workers; a single test file or test id runs on its own either way.
@@ -29,9 +30,11 @@ workers; a single test file or test id runs on its own either way.
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -106,16 +109,36 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         if group is not None and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(group))
         module = item.nodeid.split("::", 1)[0]
-        r = 0 if group == "browser" else 1 if group is not None or item.get_closest_marker("slow") else 2
+        r = (-1 if item.get_closest_marker("exclusive") else 0 if group == "browser"
+             else 1 if group is not None or item.get_closest_marker("slow") else 2)
         rank[module] = min(rank.get(module, 2), r)
     if hasattr(config, "workerinput"):  # an xdist worker: every worker sorts the same way
         items.sort(key=lambda it: rank[it.nodeid.split("::", 1)[0]])
 
 
+_EXCLUSIVE = pytest.StashKey[int]()
+"""How many ``exclusive`` tests this run has (after selection)."""
+EXCLUSIVE_WAIT_S = 900.0
+"""At most this long a test waits for the exclusive ones (a crashed worker must not hang the run)."""
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    session.config.stash[_EXCLUSIVE] = sum(1 for it in session.items if it.get_closest_marker("exclusive"))
+
+
+def _run_folder(config: pytest.Config, workerinput: dict[str, str]) -> Path:
+    """The run's own temporary folder, shared by its workers (xdist gives each <run>/popen-gwN)."""
+    basetemp = getattr(config.option, "basetemp", None)
+    base = Path(basetemp).parent if basetemp else Path(tempfile.gettempdir())
+    folder = base / f"dpcc-exclusive-{workerinput['testrunuid']}"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
 @contextmanager
-def _flock(path: Path, mode: int) -> Iterator[None]:
+def _flock(path: Path) -> Iterator[None]:
     with open(path, "a") as f:
-        fcntl.flock(f, mode)
+        fcntl.flock(f, fcntl.LOCK_EX)
         try:
             yield
         finally:
@@ -124,21 +147,21 @@ def _flock(path: Path, mode: int) -> Iterator[None]:
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
-    """On xdist workers: every test holds the run's lock shared, an ``exclusive`` one alone."""
+    """On xdist workers: ``exclusive`` tests one at a time, every other test after all of them."""
     workerinput = getattr(item.config, "workerinput", None)
-    if workerinput is None:
+    n_exclusive = item.config.stash.get(_EXCLUSIVE, 0)
+    if workerinput is None or n_exclusive == 0:
         yield
         return
-    # The run's own temporary folder (xdist gives each worker <run>/popen-gwN), else /tmp.
-    basetemp = getattr(item.config.option, "basetemp", None)
-    folder = Path(basetemp).parent if basetemp else Path(tempfile.gettempdir())
-    gate = folder / f"dpcc-{workerinput['testrunuid']}.gate"
-    lock = folder / f"dpcc-{workerinput['testrunuid']}.lock"
+    folder = _run_folder(item.config, workerinput)
     if item.get_closest_marker("exclusive"):
-        with _flock(gate, fcntl.LOCK_EX), _flock(lock, fcntl.LOCK_EX):
-            yield
-    else:
-        with _flock(gate, fcntl.LOCK_EX):
-            pass  # wait while an exclusive test is queued or running
-        with _flock(lock, fcntl.LOCK_SH):
-            yield
+        try:
+            with _flock(folder / "lock"):
+                yield
+        finally:
+            (folder / f"{hashlib.sha1(item.nodeid.encode()).hexdigest()}.done").touch()
+        return
+    deadline = time.monotonic() + EXCLUSIVE_WAIT_S
+    while len(list(folder.glob("*.done"))) < n_exclusive and time.monotonic() < deadline:
+        time.sleep(0.1)  # the harness waits for the exclusive tests, not a test for a loop
+    yield

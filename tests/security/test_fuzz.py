@@ -24,10 +24,6 @@ import pytest
 
 schemathesis = pytest.importorskip("schemathesis")
 
-# Run on the browser tests' xdist worker, one after the other (tests/conftest.py): this test is
-# CPU-bound for ~40 s, and beside the software-rendered Chromium it starved the input page.
-pytestmark = pytest.mark.xdist_group("browser")
-
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from schemathesis import GenerationMode  # noqa: E402
 
