@@ -42,6 +42,7 @@ from collections import deque
 import numpy as np
 
 from app.control.controller import UserInput
+from app.inputs.user.lag import ArmLagLearner
 from app.inputs.user.motor import ForwardModel, MotorNoise, intended_signal
 from app.inputs.user.planners import MazePlanner, Plan, WaypointPlanner
 from app.inputs.user.profile import UserModelConfig
@@ -68,6 +69,7 @@ class SimulatedUser:
         self._obs: deque[tuple[float, np.ndarray]] = deque()
         self.forward = ForwardModel(c.speed_rad_s, c.forward_model_gain, self.dt_s)
         self.noise = MotorNoise(c, self.dt_s)
+        self.arm_lag = ArmLagLearner(self.dt_s)
         self.planner: MazePlanner | WaypointPlanner
         if isinstance(self.view, MazeView):
             self.planner = MazePlanner(self.view, c)
@@ -110,7 +112,9 @@ class SimulatedUser:
         obs = self._obs
         while len(obs) > 1 and obs[1][0] <= cut + 1e-9:
             obs.popleft()
-        return obs[0][1]
+        seen_t, seen = obs[0]
+        self.arm_lag.observe(seen_t, seen)
+        return seen
 
     @property
     def attention(self) -> float:
@@ -139,6 +143,7 @@ class SimulatedUser:
             return _TOGGLE
         if mode == "slip":
             if t_s < self._until_s - 1e-9:
+                self.arm_lag.command(t_s, attended, self._slip_u, False)
                 return UserInput(self._slip_u, False)
             self.mode = "move"
         elif mode != "move":
@@ -156,8 +161,10 @@ class SimulatedUser:
             self._until_s = t_s + self._exponential(c.lapse_mean_s * m)
             self.noise.rest()
             return _REST
+        # The whole loop's delay as the user has come to know it: their own and the arm's.
+        loop_delay = delay + self.arm_lag.lag_s
         belief = seen
-        disp = self.forward.displacement(t_s, delay, seen.shape[0])
+        disp = self.forward.displacement(t_s, loop_delay, seen.shape[0])
         if any(disp):
             belief = seen + np.array(disp)
         if t_s >= self._next_plan_s - 1e-9:
@@ -179,11 +186,14 @@ class SimulatedUser:
                 self.mode = "slip"
                 self._until_s = t_s + c.slip_s
                 self._slip_u = math.copysign(c.slip_signal, self._uniform() - 0.5)
+                self.arm_lag.command(t_s, attended, self._slip_u, False)
                 return UserInput(self._slip_u, False)
             return _REST
-        u = intended_signal(plan.target_rad - float(belief[attended]), c, delay, min(1.0, c.max_signal / m))
+        u = intended_signal(plan.target_rad - float(belief[attended]), c, loop_delay, min(1.0, c.max_signal / m))
         self.forward.record(t_s, attended, u)
-        return UserInput(self.noise.apply(u, self._normal(), fat), False)
+        out = self.noise.apply(u, self._normal(), fat)
+        self.arm_lag.command(t_s, attended, out, True)
+        return UserInput(out, False)
 
     def _start_pause(self, t_s: float) -> None:
         self.mode = "pause"
