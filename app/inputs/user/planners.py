@@ -33,13 +33,18 @@ from app.inputs.user.profile import UserModelConfig
 from app.inputs.user.view import MazeView, WaypointView
 from app.tasks.geometry import DistanceField, Polyline
 
+try:
+    from app.inputs.user import _scan_numba as _nb
+except ImportError:  # numba not installed: the same scans in plain Python
+    _nb = None  # type: ignore[assignment]
+
 __all__ = ["Plan", "WaypointPlanner", "MazePlanner"]
 
 # The maze planner's four look-ahead rays (DistanceField.axis_rays order): the
 # joint each moves and its direction.
 _RAYS = np.arange(4)
-_RAY_JOINT = np.array([0, 0, 1, 1])
 _RAY_SIGN = np.array([1.0, -1.0, 1.0, -1.0])
+_RAY_SIGN_F = (1.0, -1.0, 1.0, -1.0)
 _STALL_PLANS = 60
 _HEADWAY_RAD = 0.005
 
@@ -93,7 +98,16 @@ class MazePlanner:
         self.field = DistanceField(view.centerline, view.lo_rad - 0.05, view.hi_rad + 0.05)
         self._seg_t = np.linspace(0.0, 1.0, 24)[:, None]
         self._ray_n = 201  # look-ahead along an axis: 0.4 rad in 2 mrad cells
-        self._ray_cols = np.arange(self._ray_n)
+        # The grid flat (row-major, cell (i, j) at i * ny + j), for the scans.
+        f = self.field
+        self._grid = (float(f.lo[0]), float(f.lo[1]), 1.0 / f.res, f.shape[0], f.shape[1],
+                      np.ascontiguousarray(f.dist, dtype=np.float64).ravel())
+        self._arc = np.ascontiguousarray(f.arc, dtype=np.float64).ravel()
+        self._seg_t_flat = np.ascontiguousarray(self._seg_t.ravel())
+        self._seg_t_list: list[float] = self._seg_t_flat.tolist()
+        self._ray_out = np.zeros(8)
+        self.compiled = _nb is not None
+        """Whether the scans run compiled (numba) or as plain Python (same results)."""
         self.leg_key: object = None
         self.last_wall_d: float | None = None
         self.banned_ray = -1
@@ -120,12 +134,68 @@ class MazePlanner:
 
     def _l_path_clear(self, seen: np.ndarray, goal: np.ndarray, first: int, band: float) -> bool:
         """Whether moving joint ``first`` to the goal's angle, then the other, stays
-        within ``band`` of the centreline."""
-        corner = seen.copy()
-        corner[first] = goal[first]
-        d1, _ = self.field.lookup(seen + self._seg_t * (corner - seen))
-        d2, _ = self.field.lookup(corner + self._seg_t * (goal - corner))
-        return max(float(d1[1:].max()), float(d2.max())) <= band
+        within ``band`` of the centreline (24 grid samples along each leg of the L)."""
+        s0, s1 = float(seen[0]), float(seen[1])
+        g0, g1 = float(goal[0]), float(goal[1])
+        c0, c1 = (g0, s1) if first == 0 else (s0, g1)
+        if self.compiled:
+            lo0, lo1, inv, nx, ny, dist = self._grid
+            ts = self._seg_t_flat
+            return (_nb.segment_clear(dist, lo0, lo1, inv, nx, ny, s0, s1, c0, c1, band, ts, 1)
+                    and _nb.segment_clear(dist, lo0, lo1, inv, nx, ny, c0, c1, g0, g1, band, ts, 0))
+        return self._segment_clear(s0, s1, c0, c1, band, 1) and self._segment_clear(c0, c1, g0, g1, band, 0)
+
+    def _segment_clear(self, a0: float, a1: float, b0: float, b1: float, band: float, skip: int) -> bool:
+        """Whether the grid cells nearest the points ``a + t (b - a)``, t in
+        ``linspace(0, 1, 24)[skip:]``, are all within ``band`` of the centreline (a point
+        off the grid is not). Plain floats, the same IEEE operations as
+        :meth:`DistanceField.lookup` on those points, stopping at the first point out."""
+        lo0, lo1, inv, nx, ny, dist = self._grid
+        e0, e1 = b0 - a0, b1 - a1
+        for t in self._seg_t_list[skip:]:
+            f0 = (a0 + t * e0 - lo0) * inv + 0.5
+            f1 = (a1 + t * e1 - lo1) * inv + 0.5
+            if not (0.0 <= f0 < nx and 0.0 <= f1 < ny) or dist[int(f0) * ny + int(f1)] > band:
+                return False
+        return True
+
+    def _ray_choice(self, ix: int, iy: int, thr: float, s0: float, forward: float,
+                    banned: int) -> tuple[list[float], list[int]]:
+        """For each of the four axis rays from cell (ix, iy) (+shoulder, -shoulder,
+        +elbow, -elbow, one grid cell a sample, up to ``_ray_n``): the best advance
+        along the corridor, ``forward * (arc - s0)``, before the ray first comes
+        further than ``thr`` from the centreline (or leaves the grid), and the sample
+        where it is (the first of equals); (0, 0) for a ray with no stretch beyond its
+        start and for the ``banned`` ray. A scan over the grid stopping at the first
+        cell out (compiled where numba is installed): the same values as the vectorised
+        form over the whole rays."""
+        _lo0, _lo1, _inv, nx, ny, dist = self._grid
+        if self.compiled:
+            out = self._ray_out
+            _nb.ray_choice(dist, self._arc, nx, ny, ix, iy, self._ray_n, thr, s0, forward, banned, out)
+            vals = out.tolist()
+            return vals[:4], [int(x) for x in vals[4:]]
+        arc = self._arc
+        n = self._ray_n
+        base = ix * ny + iy
+        gains = [0.0, 0.0, 0.0, 0.0]
+        idx = [0, 0, 0, 0]
+        for r, (step, length) in enumerate(((ny, min(n, nx - ix)), (-ny, min(n, ix + 1)),
+                                            (1, min(n, ny - iy)), (-1, min(n, iy + 1)))):
+            if r == banned:
+                continue
+            best, bi, last, p = -np.inf, 0, length - 1, base
+            for i in range(length):
+                if dist[p] > thr:
+                    last = i - 1
+                    break
+                a = forward * (arc[p] - s0)
+                if a > best:
+                    best, bi = a, i
+                p += step
+            if last > 0:
+                gains[r], idx[r] = best, bi
+        return gains, idx
 
     def plan_now(self, seen: np.ndarray, attended: int, margin_rad: float) -> Plan:
         v = self.view
@@ -139,12 +209,17 @@ class MazePlanner:
             self.banned_ray = -1
         band = v.half_width_rad - margin_rad
         forward = 1.0 if v.target == "turn" else -1.0
-        # A ray along each joint axis in each direction (the grid's own rows and
-        # columns: 2 mrad apart, up to 0.4 rad).
         field = self.field
         res = field.res
-        D, S, L = field.axis_rays(seen, self._ray_n)  # (4, n): +shoulder, -shoulder, +elbow, -elbow
-        d0, s0 = float(D[0, 0]), float(S[0, 0])
+        lo0, lo1, _inv, nx, ny, dist = self._grid
+        # The grid cell nearest the seen angles: where the look-ahead rays start.
+        ix = int(round((float(seen[0]) - lo0) / res))
+        iy = int(round((float(seen[1]) - lo1) / res))
+        on_grid = 0 <= ix < nx and 0 <= iy < ny
+        if on_grid:
+            d0, s0 = float(dist[ix * ny + iy]), float(self._arc[ix * ny + iy])
+        else:
+            d0, s0 = np.inf, 0.0
         if new_leg:
             self.best_progress, self.stalled = -np.inf, 0
         if forward * s0 > self.best_progress + _HEADWAY_RAD:
@@ -172,6 +247,7 @@ class MazePlanner:
             # move within 0.12 rad does, the one that gets furthest back towards the
             # middle) and drive it there.
             near = max(2, int(0.12 / res))
+            D = field.axis_rays(seen, self._ray_n)[0]
             Dn = D[:, :near]
             safe = Dn <= max(band - margin_rad, 0.5 * band)
             reach = np.where(safe.any(axis=1), safe.argmax(axis=1), near)
@@ -194,25 +270,16 @@ class MazePlanner:
         # Along each ray: the stretch before it first comes within the margin of a wall
         # (or leaves the grid; moving along a wall is not coming closer to it: one grid
         # cell of slack), and the best advance along the corridor within it.
-        bad = D > max(band, d0 + res)
-        first = bad.argmax(axis=1)
-        last = np.where(bad[_RAYS, first], first - 1, L - 1)
-        adv = forward * (S - s0)
-        adv[self._ray_cols > last[:, None]] = -np.inf
-        if self.banned_ray >= 0:
-            adv[self.banned_ray] = -np.inf
-            last[self.banned_ray] = 0
-        i = adv.argmax(axis=1)
-        ok = last > 0
-        gains = np.where(ok, adv[_RAYS, i], 0.0).reshape(2, 2)
-        ends = np.where(ok, seen[_RAY_JOINT] + _RAY_SIGN * i * res, 0.0).reshape(2, 2)
-        best_k = np.argmax(gains, axis=1)
-        best_gain = gains[np.arange(2), best_k]
-        other = 1 - attended
-        if best_gain[attended] >= c.min_progress_rad and not (new_leg and best_gain[other] > 2 * best_gain[attended]):
-            return Plan(attended, float(ends[attended, best_k[attended]]))
-        if best_gain[other] >= c.min_progress_rad:
-            return Plan(other, float(ends[other, best_k[other]]))
+        if on_grid:
+            gains, idx = self._ray_choice(ix, iy, max(band, d0 + res), s0, forward, self.banned_ray)
+            other = 1 - attended
+            pick = [(gains[2 * j], idx[2 * j], 2 * j) if gains[2 * j] >= gains[2 * j + 1]
+                    else (gains[2 * j + 1], idx[2 * j + 1], 2 * j + 1) for j in (0, 1)]
+            for j, keep in ((attended, True), (other, False)):
+                gain, i, r = pick[j]
+                if gain >= c.min_progress_rad and not (
+                        keep and new_leg and pick[other][0] > 2 * gain):
+                    return Plan(j, float(seen[j]) + _RAY_SIGN_F[r] * i * res)
         # Boxed in (or against a wall): head for the centreline a little ahead.
         s_aim = float(np.clip(s0 + forward * 0.05, 0.0, line.length))
         aim_pt = point_at(line, s_aim)
