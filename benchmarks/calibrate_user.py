@@ -1,7 +1,7 @@
 """Calibration of the simulated user against the TPC row of the paper's Table I.
 
     python benchmarks/calibrate_user.py [--seeds 0-4] [--sweep-seeds 0-2] [--sens-seeds 0]
-                                        [--parts calib,delay,profiles,mx,sens]
+                                        [--parts calib,delay,profiles,mx,mxprofiles,sens]
 
 Only the TPC phase (the user alone, the paper's 30 training circuits on the
 maze) is run: the user is calibrated against the unassisted phase and facts
@@ -17,6 +17,8 @@ table):
 * ``profiles``: every named profile (no circuit may hit the time limit);
 * ``mx``: wall contacts per TPC circuit under the ``ideal`` and ``mx`` arm
   profiles (scored on the true angles: within 0.5 per circuit of each other);
+* ``mxprofiles``: every named profile on the ``mx`` arm (no circuit may hit the
+  time limit there either);
 * ``sens``: every parameter set to a lower and a higher value, one at a time.
 
 Runs two processes at a time (``--workers``).
@@ -93,7 +95,7 @@ def main() -> None:
     ap.add_argument("--sweep-seeds", default="0-2", help="seeds of the delay and profile parts")
     ap.add_argument("--sens-seeds", default="0", help="seeds of the sensitivity part")
     ap.add_argument("--circuits", type=int, default=30, help="TPC circuits per session (the paper: 30)")
-    ap.add_argument("--parts", default="calib,delay,profiles,mx,sens")
+    ap.add_argument("--parts", default="calib,delay,profiles,mx,mxprofiles,sens")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
 
@@ -115,6 +117,9 @@ def main() -> None:
             groups[("profile", p)] = [(p, {}, s, "ideal", n) for s in sweep]
     if "mx" in parts:
         groups[("mx",)] = [("default", {}, s, "mx", n) for s in seeds]
+    if "mxprofiles" in parts:
+        for p in available_profiles():
+            groups[("mxprofile", p)] = [(p, {}, s, "mx", n) for s in sweep]
     if "sens" in parts:
         base = UserModelConfig()
         for name, (lo, hi) in param_ranges().items():
@@ -166,6 +171,13 @@ def main() -> None:
         print("|---" * 9 + "|")
         print(f"| ideal | {row(a)} |\n| mx | {row(b)} |")
         print(f"\nmx - ideal: {b['contacts'] - a['contacts']:+.2f} wall contacts per TPC circuit\n")
+    if "mxprofiles" in parts:
+        print(f"## profiles on the mx arm (seeds {sweep})\n")
+        print("| profile " + head)
+        print("|---" * 9 + "|")
+        for p in available_profiles():
+            print(f"| {p} | {row(out[('mxprofile', p)])} |")
+        print()
     if "sens" in parts:
         base = UserModelConfig()
         print(f"## sensitivity, one parameter at a time (seeds {sens_seeds})\n")

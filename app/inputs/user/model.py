@@ -90,6 +90,7 @@ class SimulatedUser:
         self._lapse_hazard = c.lapse_rate_per_min / 60.0 * self.dt_s
         self._slip_hazard = c.hold_slip_rate_per_min / 60.0 * self.dt_s
         self._slip_u = 0.0
+        self._tiring = c.fatigue_per_hour > 0.0  # (no fatigue: the factor is exactly 1)
 
     # -- random numbers, drawn in batches ----------------------------------------
     def _normal(self) -> float:
@@ -107,10 +108,11 @@ class SimulatedUser:
 
     # -- observation -------------------------------------------------------------
     def _observe(self, t_s: float, angles: np.ndarray, delay_s: float) -> np.ndarray:
-        self._obs.append((t_s, angles.copy()))
-        cut = t_s - delay_s
+        """What the user sees at ``t_s``: the angles ``delay_s`` old (``angles`` is copied)."""
         obs = self._obs
-        while len(obs) > 1 and obs[1][0] <= cut + 1e-9:
+        obs.append((t_s, np.array(angles, dtype=np.float64)))
+        cut = t_s - delay_s + 1e-9
+        while len(obs) > 1 and obs[1][0] <= cut:
             obs.popleft()
         seen_t, seen = obs[0]
         self.arm_lag.observe(seen_t, seen)
@@ -126,11 +128,13 @@ class SimulatedUser:
         """The user's input at ``t_s`` given the task joints' angles (as they see them)
         and the joint they heard they attend."""
         c = self.cfg
-        fat = c.fatigue(t_s)
+        fat = c.fatigue(t_s) if self._tiring else 1.0
         delay = c.reaction_delay_s * fat
-        seen = self._observe(t_s, np.asarray(angles_rad, dtype=np.float64), delay)
+        seen = self._observe(t_s, angles_rad, delay)
         if self._att_b > 0.0:
-            self._att_log = self._att_log * self._att_a + self._att_b * self._normal()
+            normals = self._normals
+            z = normals.pop() if normals else self._normal()
+            self._att_log = self._att_log * self._att_a + self._att_b * z
         mode = self.mode
         if mode == "toggling":
             if t_s < self._until_s - 1e-9:
@@ -155,7 +159,7 @@ class SimulatedUser:
                 return _REST
             self.mode = "move"
             self._next_plan_s = t_s
-        m = self.attention
+        m = math.exp(self._att_log)  # the attention factor
         if self._lapse_hazard > 0.0 and not self.plan.hold and self._uniform() < self._lapse_hazard * m:
             self.mode = "lapse"
             self._until_s = t_s + self._exponential(c.lapse_mean_s * m)
@@ -163,10 +167,7 @@ class SimulatedUser:
             return _REST
         # The whole loop's delay as the user has come to know it: their own and the arm's.
         loop_delay = delay + self.arm_lag.lag_s
-        belief = seen
         disp = self.forward.displacement(t_s, loop_delay, seen.shape[0])
-        if any(disp):
-            belief = seen + np.array(disp)
         if t_s >= self._next_plan_s - 1e-9:
             key = self.view.leg_key
             if key != self._leg_key:
@@ -189,7 +190,8 @@ class SimulatedUser:
                 self.arm_lag.command(t_s, attended, self._slip_u, False)
                 return UserInput(self._slip_u, False)
             return _REST
-        u = intended_signal(plan.target_rad - float(belief[attended]), c, loop_delay, min(1.0, c.max_signal / m))
+        belief = float(seen[attended]) + disp[attended] if any(disp) else float(seen[attended])
+        u = intended_signal(plan.target_rad - belief, c, loop_delay, min(1.0, c.max_signal / m))
         self.forward.record(t_s, attended, u)
         out = self.noise.apply(u, self._normal(), fat)
         self.arm_lag.command(t_s, attended, out, True)
