@@ -165,3 +165,27 @@ def test_attention_drifts_but_stays_bounded() -> None:
     a = np.array(att)
     assert 0.3 < a.std() < 0.7  # the configured spread of the log
     assert np.corrcoef(a[:-30], a[30:])[0, 1] > 0.8  # slow: correlated over a second
+
+
+def test_kept_gain_gives_the_same_signal_as_the_formula() -> None:
+    from app.inputs.user.motor import Gain
+
+    cfg = UserModelConfig()
+    gain = Gain(cfg)
+    rng = np.random.default_rng(1)
+    for delay in (0.2, 0.2, 0.2333, 0.45, 0.2):  # kept, then changed, then back
+        for err in rng.normal(0.0, 0.05, 50):
+            peak = float(rng.uniform(0.3, 1.0))
+            assert gain.signal(float(err), delay, peak) == intended_signal(float(err), cfg, delay, peak)
+
+
+def test_forward_model_sums_each_joint_oldest_first_and_forgets_what_is_seen() -> None:
+    fm = ForwardModel(speed_rad_s=0.2, gain=1.0, dt_s=0.1)
+    for i, (j, u) in enumerate([(0, 0.5), (1, 0.25), (0, 0.125), (1, -1.0)]):
+        fm.record(i * 0.1, j, u)
+    fm.record(0.35, 0, 0.0)  # no command: nothing to remember
+    assert fm.displacement(0.3, 1.0, 2) == pytest.approx([0.625 * 0.02, -0.75 * 0.02])
+    fm.forget(0.3, 0.15)  # the arm seen now shows the commands before 0.15 s
+    assert fm.displacement_of(0) == pytest.approx(0.125 * 0.02)
+    assert fm.displacement_of(1) == pytest.approx(-1.0 * 0.02)
+    assert fm.displacement_of(5) == 0.0

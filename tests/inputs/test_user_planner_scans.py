@@ -72,6 +72,8 @@ def test_scans_agree_with_the_vectorised_form(name: str) -> None:
         ix, iy = _cell(p, seen)
         if not (0 <= ix < nx and 0 <= iy < ny):
             continue
+        # The first samples of each ray (the way back inside from a wall).
+        np.testing.assert_array_equal(p._near_rays(ix, iy), p.field.axis_rays(seen, p._ray_n)[0][:, :p._near])
         s0 = float(p._arc[ix * ny + iy])
         thr = max(band, float(p._grid[5][ix * ny + iy]) + p.field.res)
         forward = float(rng.choice([-1.0, 1.0]))

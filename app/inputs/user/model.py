@@ -43,7 +43,7 @@ import numpy as np
 
 from app.control.controller import UserInput
 from app.inputs.user.lag import ArmLagLearner
-from app.inputs.user.motor import ForwardModel, MotorNoise, intended_signal
+from app.inputs.user.motor import ForwardModel, Gain, MotorNoise
 from app.inputs.user.planners import MazePlanner, Plan, WaypointPlanner
 from app.inputs.user.profile import UserModelConfig
 from app.inputs.user.view import MazeView, TaskView, view_of
@@ -69,6 +69,7 @@ class SimulatedUser:
         self._obs: deque[tuple[float, np.ndarray]] = deque()
         self.forward = ForwardModel(c.speed_rad_s, c.forward_model_gain, self.dt_s)
         self.noise = MotorNoise(c, self.dt_s)
+        self.gain = Gain(c)
         self.arm_lag = ArmLagLearner(self.dt_s)
         self.planner: MazePlanner | WaypointPlanner
         if isinstance(self.view, MazeView):
@@ -167,7 +168,8 @@ class SimulatedUser:
             return _REST
         # The whole loop's delay as the user has come to know it: their own and the arm's.
         loop_delay = delay + self.arm_lag.lag_s
-        disp = self.forward.displacement(t_s, loop_delay, seen.shape[0])
+        forward = self.forward
+        forward.forget(t_s, loop_delay)
         if t_s >= self._next_plan_s - 1e-9:
             key = self.view.leg_key
             if key != self._leg_key:
@@ -190,9 +192,12 @@ class SimulatedUser:
                 self.arm_lag.command(t_s, attended, self._slip_u, False)
                 return UserInput(self._slip_u, False)
             return _REST
-        belief = float(seen[attended]) + disp[attended] if any(disp) else float(seen[attended])
-        u = intended_signal(plan.target_rad - belief, c, loop_delay, min(1.0, c.max_signal / m))
-        self.forward.record(t_s, attended, u)
+        belief = float(seen[attended])
+        d = forward.displacement_of(attended)
+        if d != 0.0:
+            belief += d
+        u = self.gain.signal(plan.target_rad - belief, loop_delay, min(1.0, c.max_signal / m))
+        forward.record(t_s, attended, u)
         out = self.noise.apply(u, self._normal(), fat)
         self.arm_lag.command(t_s, attended, out, True)
         return UserInput(out, False)

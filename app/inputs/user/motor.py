@@ -30,31 +30,45 @@ from collections import deque
 
 from app.inputs.user.profile import UserModelConfig
 
-__all__ = ["ForwardModel", "MotorNoise", "intended_signal"]
+__all__ = ["ForwardModel", "Gain", "MotorNoise", "intended_signal"]
 
 
 class ForwardModel:
-    """The efference copy: the user's own recent commands, per joint."""
+    """The efference copy: the user's own recent commands, per joint (oldest first)."""
 
     def __init__(self, speed_rad_s: float, gain: float, dt_s: float) -> None:
         self.scale = gain * speed_rad_s * dt_s
-        self._cmds: deque[tuple[float, int, float]] = deque()
+        self._cmds: list[deque[tuple[float, float]]] = []
 
     def record(self, t_s: float, joint: int, u: float) -> None:
         if u != 0.0:
-            self._cmds.append((t_s, joint, u))
+            cmds = self._cmds
+            while len(cmds) <= joint:
+                cmds.append(deque())
+            cmds[joint].append((t_s, u))
+
+    def forget(self, t_s: float, delay_s: float) -> None:
+        """Drop the commands from before ``t_s - delay_s``: the arm seen now shows them."""
+        cut = t_s - delay_s - 1e-9
+        for q in self._cmds:
+            while q and q[0][0] < cut:
+                q.popleft()
+
+    def displacement_of(self, joint: int) -> float:
+        """The motion the user attributes to their commands on ``joint`` since the last
+        :meth:`forget` (summed oldest first)."""
+        cmds = self._cmds
+        if joint >= len(cmds):
+            return 0.0
+        total = 0.0
+        for _, u in cmds[joint]:
+            total += u
+        return total * self.scale
 
     def displacement(self, t_s: float, delay_s: float, n_joints: int) -> list[float]:
-        """The motion the user attributes to their commands since ``t_s - delay_s``."""
-        cut = t_s - delay_s - 1e-9
-        cmds = self._cmds
-        while cmds and cmds[0][0] < cut:
-            cmds.popleft()
-        out = [0.0] * n_joints
-        for _, j, u in cmds:
-            out[j] += u
-        s = self.scale
-        return [x * s for x in out]
+        """The motion the user attributes to their commands since ``t_s - delay_s``, per joint."""
+        self.forget(t_s, delay_s)
+        return [self.displacement_of(j) for j in range(n_joints)]
 
     def clear(self) -> None:
         self._cmds.clear()
@@ -68,6 +82,27 @@ def intended_signal(err_rad: float, cfg: UserModelConfig, delay_s: float, peak: 
     return math.copysign(mag, err_rad)
 
 
+class Gain:
+    """:func:`intended_signal` with its time constant kept while the delay is unchanged
+    (the same operations, so the same values)."""
+
+    __slots__ = ("_min_tau", "_per_delay", "_speed", "_min_signal", "_delay", "_tau_speed")
+
+    def __init__(self, cfg: UserModelConfig) -> None:
+        self._min_tau, self._per_delay = cfg.min_closing_time_s, cfg.closing_time_per_delay
+        self._speed, self._min_signal = cfg.speed_rad_s, cfg.min_signal
+        self._delay = -1.0
+        self._tau_speed = 1.0
+
+    def signal(self, err_rad: float, delay_s: float, peak: float) -> float:
+        if delay_s != self._delay:
+            self._delay = delay_s
+            self._tau_speed = max(self._min_tau, self._per_delay * delay_s) * self._speed
+        lo = self._min_signal
+        mag = abs(err_rad) / self._tau_speed
+        return math.copysign(min(max(peak, lo), max(lo, mag)), err_rad)
+
+
 class MotorNoise:
     """Signal-dependent OU noise plus tremor (module docstring), fed standard normals."""
 
@@ -78,16 +113,17 @@ class MotorNoise:
         self._b = math.sqrt(1.0 - self._a**2)
         self._n = 0.0
         self._phase = 0.0
+        self._std, self._cv, self._tremor = cfg.noise_std, cfg.motor_noise_cv, cfg.tremor_amp
+        self._dphase = 2.0 * math.pi * cfg.tremor_hz * dt_s
 
     def rest(self) -> None:
         self._n = 0.0
 
     def apply(self, u: float, normal: float, scale: float) -> float:
         """``u`` plus noise (``scale``: fatigue); clipped to [-1, 1]."""
-        c = self.cfg
-        self._n = self._n * self._a + self._b * normal
-        out = u + (c.noise_std + c.motor_noise_cv * abs(u)) * scale * self._n
-        if c.tremor_amp > 0.0:
-            self._phase = (self._phase + 2.0 * math.pi * c.tremor_hz * self.dt_s) % (2.0 * math.pi)
-            out += c.tremor_amp * scale * math.sin(self._phase)
+        n = self._n = self._n * self._a + self._b * normal
+        out = u + (self._std + self._cv * abs(u)) * scale * n
+        if self._tremor > 0.0:
+            self._phase = (self._phase + self._dphase) % (2.0 * math.pi)
+            out += self._tremor * scale * math.sin(self._phase)
         return max(-1.0, min(1.0, out))

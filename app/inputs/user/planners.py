@@ -106,6 +106,10 @@ class MazePlanner:
         self._seg_t_flat = np.ascontiguousarray(self._seg_t.ravel())
         self._seg_t_list: list[float] = self._seg_t_flat.tolist()
         self._ray_out = np.zeros(8)
+        self._near = max(2, int(0.12 / f.res))  # the way back inside: within 0.12 rad
+        i = np.arange(self._near)
+        self._near_i = i
+        self._near_steps = np.array([f.shape[1], -f.shape[1], 1, -1])[:, None] * i
         self.compiled = _nb is not None
         """Whether the scans run compiled (numba) or as plain Python (same results)."""
         self.leg_key: object = None
@@ -197,6 +201,17 @@ class MazePlanner:
                 gains[r], idx[r] = best, bi
         return gains, idx
 
+    def _near_rays(self, ix: int, iy: int) -> np.ndarray:
+        """Distance to the centreline along the four axis rays from cell (ix, iy), their
+        first ``_near`` samples (inf beyond the grid): what
+        :meth:`DistanceField.axis_rays` gives there, without its padded copy of the grid."""
+        nx, ny, dist = self._grid[3], self._grid[4], self._grid[5]
+        n = self._near
+        base = ix * ny + iy
+        lengths = np.array([min(n, nx - ix), min(n, ix + 1), min(n, ny - iy), min(n, iy + 1)])
+        valid = self._near_i < lengths[:, None]
+        return np.where(valid, dist.take(np.where(valid, self._near_steps + base, base)), np.inf)
+
     def plan_now(self, seen: np.ndarray, attended: int, margin_rad: float) -> Plan:
         v = self.view
         c = self.cfg
@@ -246,9 +261,8 @@ class MazePlanner:
             # band again (the attended joint if it is no more than 1.5x as long; if no
             # move within 0.12 rad does, the one that gets furthest back towards the
             # middle) and drive it there.
-            near = max(2, int(0.12 / res))
-            D = field.axis_rays(seen, self._ray_n)[0]
-            Dn = D[:, :near]
+            near = self._near
+            Dn = self._near_rays(ix, iy) if on_grid else np.full((4, near), np.inf)
             safe = Dn <= max(band - margin_rad, 0.5 * band)
             reach = np.where(safe.any(axis=1), safe.argmax(axis=1), near)
             m_att = 2 * attended + int(reach[2 * attended + 1] < reach[2 * attended])
@@ -260,7 +274,7 @@ class MazePlanner:
                 i_to = int(reach[m_best])
             else:
                 i_near = Dn.argmin(axis=1)
-                best = d0 - D[_RAYS, i_near]
+                best = d0 - Dn[_RAYS, i_near]
                 m_best = int(np.argmax(best))
                 i_to = int(i_near[m_best])
             if i_to > 0:
