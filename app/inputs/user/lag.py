@@ -40,7 +40,7 @@ class ArmLagLearner:
     """Learns the arm's lag (beyond a responsive arm's) from movement onsets (module docstring)."""
 
     __slots__ = ("dt_s", "rest_s", "max_lag_s", "base_ticks", "min_onsets", "lag_s", "_lags", "_last_active_s",
-                 "_pending_t", "_pending_j", "_ref")
+                 "waiting_since_s", "_pending_j", "_ref")
 
     def __init__(self, dt_s: float, *, rest_s: float = 0.2, max_lag_s: float = 0.5, base_ticks: int = 2,
                  window: int = 9, min_onsets: int = 3) -> None:
@@ -53,7 +53,8 @@ class ArmLagLearner:
         """The learned lag of the arm beyond a responsive arm's (s; a whole number of ticks)."""
         self._lags: deque[int] = deque(maxlen=window)
         self._last_active_s = -1e9
-        self._pending_t = -1.0  # < 0: no onset waiting to be seen
+        self.waiting_since_s = -1.0
+        """The time of the onset waiting to be seen (< 0: none; nothing to observe)."""
         self._pending_j = 0
         self._ref: float | None = None
 
@@ -67,15 +68,15 @@ class ArmLagLearner:
         they meant, not a slip)."""
         if u == 0.0:
             return
-        if deliberate and self._pending_t < 0.0 and t_s - self._last_active_s >= self.rest_s - 1e-9:
-            self._pending_t = t_s
+        if deliberate and self.waiting_since_s < 0.0 and t_s - self._last_active_s >= self.rest_s - 1e-9:
+            self.waiting_since_s = t_s
             self._pending_j = joint
             self._ref = None
         self._last_active_s = t_s
 
     def observe(self, seen_t_s: float, angles_rad: np.ndarray) -> None:
         """The sample the user sees now, showing the arm at ``seen_t_s``."""
-        t0 = self._pending_t
+        t0 = self.waiting_since_s
         if t0 < 0.0:
             return
         q = float(angles_rad[self._pending_j])
@@ -83,13 +84,13 @@ class ArmLagLearner:
             self._ref = q  # the arm as it was when the command was given
             return
         if self._ref is None:
-            self._pending_t = -1.0  # the user saw nothing from before the onset: no measurement
+            self.waiting_since_s = -1.0  # the user saw nothing from before the onset: no measurement
             return
         if q != self._ref:
-            self._pending_t = -1.0
+            self.waiting_since_s = -1.0
             self._lags.append(round((seen_t_s - t0) / self.dt_s))
             if len(self._lags) >= self.min_onsets:
                 ticks = sorted(self._lags)[len(self._lags) // 2] - self.base_ticks
                 self.lag_s = ticks * self.dt_s if ticks > 0 else 0.0
         elif seen_t_s - t0 > self.max_lag_s:
-            self._pending_t = -1.0
+            self.waiting_since_s = -1.0

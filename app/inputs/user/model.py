@@ -116,7 +116,9 @@ class SimulatedUser:
         while len(obs) > 1 and obs[1][0] <= cut:
             obs.popleft()
         seen_t, seen = obs[0]
-        self.arm_lag.observe(seen_t, seen)
+        lag = self.arm_lag
+        if lag.waiting_since_s >= 0.0:
+            lag.observe(seen_t, seen)
         return seen
 
     @property

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from functools import reduce
+from operator import add
 
 from app.inputs.user.profile import UserModelConfig
 
@@ -38,32 +40,32 @@ class ForwardModel:
 
     def __init__(self, speed_rad_s: float, gain: float, dt_s: float) -> None:
         self.scale = gain * speed_rad_s * dt_s
-        self._cmds: list[deque[tuple[float, float]]] = []
+        self._times: deque[float] = deque()  # every remembered command's time, oldest first
+        self._joints: deque[int] = deque()  # ... and its joint
+        self._signals: dict[int, deque[float]] = {}  # per joint, its commands, oldest first
 
     def record(self, t_s: float, joint: int, u: float) -> None:
         if u != 0.0:
-            cmds = self._cmds
-            while len(cmds) <= joint:
-                cmds.append(deque())
-            cmds[joint].append((t_s, u))
+            self._times.append(t_s)
+            self._joints.append(joint)
+            q = self._signals.get(joint)
+            if q is None:
+                q = self._signals[joint] = deque()
+            q.append(u)
 
     def forget(self, t_s: float, delay_s: float) -> None:
         """Drop the commands from before ``t_s - delay_s``: the arm seen now shows them."""
         cut = t_s - delay_s - 1e-9
-        for q in self._cmds:
-            while q and q[0][0] < cut:
-                q.popleft()
+        times = self._times
+        while times and times[0] < cut:
+            times.popleft()
+            self._signals[self._joints.popleft()].popleft()
 
     def displacement_of(self, joint: int) -> float:
         """The motion the user attributes to their commands on ``joint`` since the last
-        :meth:`forget` (summed oldest first)."""
-        cmds = self._cmds
-        if joint >= len(cmds):
-            return 0.0
-        total = 0.0
-        for _, u in cmds[joint]:
-            total += u
-        return total * self.scale
+        :meth:`forget` (summed oldest first, one addition at a time)."""
+        q = self._signals.get(joint)
+        return reduce(add, q, 0.0) * self.scale if q else 0.0
 
     def displacement(self, t_s: float, delay_s: float, n_joints: int) -> list[float]:
         """The motion the user attributes to their commands since ``t_s - delay_s``, per joint."""
@@ -71,7 +73,9 @@ class ForwardModel:
         return [self.displacement_of(j) for j in range(n_joints)]
 
     def clear(self) -> None:
-        self._cmds.clear()
+        self._times.clear()
+        self._joints.clear()
+        self._signals.clear()
 
 
 def intended_signal(err_rad: float, cfg: UserModelConfig, delay_s: float, peak: float) -> float:
