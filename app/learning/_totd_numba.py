@@ -1,8 +1,9 @@
-"""Compiled (numba) kernels of :class:`app.learning.gvf.TrueOnlineTD`.
+"""Compiled (numba) kernels of :class:`app.learning.gvf.TrueOnlineTD` and of the
+feature vector (:class:`app.learning.features.FeatureVector`).
 
-The same equations and the same deferred representation as the numpy path
-(``w = W + acc E``, ``e = scale E``; see :mod:`app.learning.gvf`), fused into
-one pass per step over the rows of the active features of the
+The learner's kernels use the same equations and the same deferred representation
+as the numpy path (``w = W + acc E``, ``e = scale E``; see :mod:`app.learning.gvf`),
+fused into one pass per step over the rows of the active features of the
 ``(n_features, 2 n_gvfs)`` array ``m = [W | E]``:
 
 1. gather the row sums of ``m`` over ``phi_t`` and over ``phi_{t+1}``;
@@ -13,12 +14,19 @@ one pass per step over the rows of the active features of the
    column times ``|phi_t & phi_{t+1}|`` (no third pass; on a fold step, a fresh
    gather).
 
+:func:`features` is the feature vector's step (the same IEEE operations and hash
+as its plain-Python path) and :func:`features_step` runs it and a learner step in
+one call: the session's step, where numba's per-call cost (a type check and an
+unboxing per argument, about 0.1 us each) is most of the time at 2 GVFs.
+
 Nothing is allocated per step: the sums and the column live in rows of ``vec``.
 Imported only when numba is installed; :mod:`app.learning.gvf` falls back to
 numpy otherwise. ``cache=True`` keeps the compiled code on disk, so only the
-first run on a machine pays the compilation (about a second).
+first run on a machine pays the compilation (a few seconds). numba's cache
+notices edits to this file only: the kernels that call each other live here
+together, and an edit to the constants of :mod:`app.learning._totd_layout` needs
+the ``__pycache__/_totd_numba*.nb*`` files deleted.
 """
-
 from __future__ import annotations
 
 import numpy as np
@@ -38,7 +46,80 @@ from app.learning._totd_layout import (
     V_OLD,
     ZERO_BELOW,
     S,
+    T1,
 )
+
+# fstate: [lo (n), span (n), traces (n), traces valid, decay, 1 - decay, quanta per unit]
+# istate: [q_max, hash shift (-1: not a power-of-two memory), memory size, bias index,
+#          last quanta (2n, -1 = none), table row offset per input dimension (2n)]
+# table: the tile coder's lookup table, (2n (q_max + 1), n_tilings), plus its salts as a last row
+# (few arguments: each costs numba's dispatcher a type check and an unboxing per call).
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _mix64(h: np.uint64) -> np.uint64:
+    h = h ^ (h >> np.uint64(30))
+    h = h * _M1
+    h = h ^ (h >> np.uint64(27))
+    h = h * _M2
+    return h ^ (h >> np.uint64(31))
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def features(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: np.ndarray,
+             out: np.ndarray) -> int:
+    """Advance the traces with the angles ``q``; write the sorted unique active
+    indices (bias last) into ``out`` and return how many, or -1 when every quantum
+    is as in the last call (same tiles: the caller reuses its last set)."""
+    n = q.shape[0]
+    key = istate[4 : 4 + 2 * n]
+    q_rows = istate[4 + 2 * n : 4 + 4 * n]
+    salt = table[table.shape[0] - 1]
+    valid = fstate[3 * n] != 0.0
+    decay, one_minus, qscale = fstate[3 * n + 1], fstate[3 * n + 2], fstate[3 * n + 3]
+    q_max = istate[0]
+    changed = False
+    for i in range(n):
+        x = (q[i] - fstate[i]) / fstate[n + i]
+        if not x > 0.0:  # NaN -> 0: never index outside memory
+            x = 0.0
+        elif x > 1.0:
+            x = 1.0
+        tr = decay * fstate[2 * n + i] + one_minus * x if valid else x
+        fstate[2 * n + i] = tr
+        qu = int(x * qscale)
+        qt = min(int(tr * qscale), q_max)
+        if key[i] != qu or key[n + i] != qt:
+            changed = True
+            key[i] = qu
+            key[n + i] = qt
+    fstate[3 * n] = 1.0
+    if not changed:
+        return -1
+    n_tilings = salt.shape[0]
+    n_dims = key.shape[0]
+    shift = istate[1]
+    memory = np.uint64(istate[2])
+    for t in range(n_tilings):
+        h = np.uint64(0)
+        for d in range(n_dims):
+            h += table[key[d] + q_rows[d], t]
+        h ^= salt[t]
+        if shift >= 0:
+            out[t] = np.int64((h * _GOLDEN) >> np.uint64(shift))
+        else:
+            out[t] = np.int64(_mix64(h) % memory)
+    out[n_tilings] = istate[3]  # the bias: the largest index, last after sorting
+    out.sort()
+    k = 1
+    for r in range(1, n_tilings + 1):
+        if out[r] != out[k - 1]:
+            out[k] = out[r]
+            k += 1
+    return k
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -190,6 +271,37 @@ def predict(m: np.ndarray, vec: np.ndarray, active: np.ndarray, out: np.ndarray)
         out[j] = s[j] + acc[j] * s[g + j]
 
 
+@njit(cache=True, nogil=True, boundscheck=False)
+def features_step(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: np.ndarray,
+                  buf: np.ndarray, last: np.ndarray, prev: np.ndarray, m: np.ndarray, vec: np.ndarray,
+                  ints: np.ndarray, marks: np.ndarray, gain: np.ndarray, alpha: float, learn: bool,
+                  prev_is_last: bool, out: np.ndarray) -> int:
+    """:func:`features` of the angles ``q`` into ``buf``, then either one :func:`step`
+    from ``prev`` to the new features with cumulant ``gain * q`` (``learn``) or a
+    :func:`predict` of them; predictions into ``out``. Returns what :func:`features`
+    returns (-1: the features are ``last``, unchanged). One call instead of two: the
+    session's step (see :func:`app.learning.fused.learn_angles`)."""
+    n = q.shape[0]
+    g = vec.shape[1]
+    if fstate.shape[0] != 3 * n + 4 or gain.shape[0] != g or n < g:
+        raise ValueError("angles, gain and features do not fit")
+    k = features(q, fstate, istate, table, buf)
+    n_act = k
+    if k < 0:  # unchanged: the last set (copied: one array type for both cases)
+        n_act = last.shape[0]
+        for r in range(n_act):
+            buf[r] = last[r]
+    act = buf[:n_act]
+    if learn:
+        c = vec[T1]
+        for j in range(g):
+            c[j] = gain[j] * q[j]
+        step(m, vec, ints, marks, prev, act, c, alpha, prev_is_last and k < 0, out)
+    else:
+        predict(m, vec, act, out)
+    return k
+
+
 def warm_up() -> None:
     """Load (or compile) the kernels for the argument types the session uses, so the
     first real step does not pay for it (a live loop's first tick would be late)."""
@@ -209,3 +321,19 @@ def warm_up() -> None:
             step(m, vec, ints, marks, a, b, np.zeros(1), 0.1, False, out)
         predict(m, vec, a, out)
     fold(m, vec, marks, np.ones(1))
+    # features and features_step: the session's 2 joints x 2 GVFs, on a tiny coder.
+    fstate = np.array([0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.99, 0.01, 1.0])
+    istate = np.array([1, 63, 2, 2, -1, -1, -1, -1, 0, 2, 4, 6], dtype=np.int64)
+    table = np.zeros((9, 1), dtype=np.uint64)
+    features(np.zeros(2), fstate, istate, table, np.empty(2, dtype=np.int64))
+    m, vec = np.zeros((3, 4)), np.zeros((14, 2))
+    vec[1], vec[5] = 1.0, 0.5
+    out = np.empty(2)
+    last = np.array([0, 2])
+    last.flags.writeable = False
+    for writable in (True, False):
+        prev = np.array([1, 2])
+        prev.flags.writeable = writable
+        for learn in (True, False):
+            features_step(np.full(2, 0.5), fstate, istate, table, np.empty(2, dtype=np.int64), last, prev,
+                          m, vec, ints, marks[:, :3].copy(), np.ones(2), 0.1, learn, False, out)

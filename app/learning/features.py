@@ -31,7 +31,6 @@ once the memory is large), so ``memory_size=16384`` costs what 2048 does.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -62,14 +61,6 @@ class FeatureConfig:
 
 
 _FLAGS_UP_TO = 4097
-_warmed: set[str] = set()
-
-
-def _warm_up_once(module: Any) -> None:
-    """Load the compiled kernel once per process, before the first real step."""
-    if module.__name__ not in _warmed:
-        module.warm_up()
-        _warmed.add(module.__name__)
 
 
 class FeatureVector:
@@ -111,15 +102,17 @@ class FeatureVector:
         self._flags = np.zeros(self.n_features, dtype=bool) if self.n_features <= _FLAGS_UP_TO else None
         self._last_key: tuple[int, ...] | None = None
         self._last_active = np.empty(0, dtype=np.int64)
+        self._last_active.flags.writeable = False
+        self._spare: np.ndarray | None = None
+        """An index buffer :func:`app.learning.fused.learn_angles` did not use (reused next step)."""
         self._tr: list[float] | None = None
         self._nb = None
         self._q_shape = (self.n_joints,)
         if resolve_backend(backend) == "numba" and self.coder._table is not None:
-            from app.learning import _features_numba
+            from app.learning import _totd_numba  # warmed up by resolve_backend
 
-            _warm_up_once(_features_numba)
             n = self.n_joints
-            self._nb = _features_numba.features
+            self._nb = _totd_numba.features
             self._fstate = np.zeros(3 * n + 4)
             self._fstate[:n], self._fstate[n : 2 * n] = self.lo, self._span
             self._fstate[3 * n + 1 :] = (self._decay, self._one_minus_decay, self._qscale)

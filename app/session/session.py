@@ -32,6 +32,7 @@ from app.control.controller import ControllerState, UserInput
 from app.control.safety import SafetyFilter
 from app.control.settings import ControlSettings
 from app.learning.features import FeatureConfig, FeatureVector
+from app.learning.fused import learn_angles
 from app.learning.gvf import TrueOnlineTD
 from app.learning.settings import LearnerSettings
 from app.session.assist_hook import AssistHook
@@ -266,12 +267,10 @@ class Session:
         self.angles = q
         self.angles_all = q_all
 
-        active = self.features(q)
         learning = self.learner_settings.learning
-        if learning and self._prev_active is not None:
-            pred = self.td.update(self._prev_active, self._one_minus_gamma * q, active, assume_unique=True)
-        else:
-            pred = self.td.predict(active, assume_unique=True)
+        # phi_{t+1}, then learn phi_t -> phi_{t+1} with cumulant (1 - gamma) theta (or predict):
+        # one compiled call when numba is there.
+        active, pred = learn_angles(self.features, self.td, q, self._prev_active, self._one_minus_gamma, learning)
         self.assist.learn(self._prev_active, active, q, learning)
         self._prev_active = active
         self.prediction = pred

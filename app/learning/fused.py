@@ -1,0 +1,72 @@
+"""The session's learning step: the features of the new angles, then one update of
+the angle GVFs (or a prediction), in one call.
+
+:func:`learn_angles` is what :meth:`app.session.session.Session.step` does with its
+feature vector and learner each step, ``phi_{t+1} = features(theta_{t+1})`` and
+either ``td.update(phi_t, gain * theta_{t+1}, phi_{t+1})`` (the paper's cumulant:
+``gain = 1 - gamma``) or ``td.predict(phi_{t+1})``. With both on the compiled path it
+is one numba call (:func:`app.learning._totd_numba.features_step`) instead of two,
+with the cumulant formed inside: at the paper's 2 GVFs numba's per-call cost is
+most of a step, so this halves the learning part of the session step. Otherwise it
+composes the two calls. Either way the results are the same, bit for bit
+(the same kernels; tested), and the feature vector's state (traces, the last
+active set) and the learner's advance exactly as by the separate calls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.learning.features import FeatureVector
+from app.learning.gvf import TrueOnlineTD
+
+__all__ = ["learn_angles"]
+
+
+def learn_angles(features: FeatureVector, td: TrueOnlineTD, angles_rad: np.ndarray,
+                 prev_active: np.ndarray | None, gain: np.ndarray, learn: bool = True,
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """``(active, predictions)`` for the new angles (see the module docstring).
+
+    Args:
+        features: the feature vector (advanced by one call).
+        td: the learner; ``n_gvfs <= len(angles_rad)``, GVF ``j`` predicting angle ``j``.
+        angles_rad: the new angles ``theta_{t+1}`` (float64, one per joint).
+        prev_active: ``phi_t`` (sorted, unique), or None at the start of a stream.
+        gain: the cumulant is ``gain * theta_{t+1}[:n_gvfs]`` (shape ``(n_gvfs,)``).
+        learn: False, or ``prev_active`` None: predict only.
+
+    Returns:
+        The active indices ``phi_{t+1}`` (read-only; the same array as the last
+        call's while the tiles do not change, as :class:`FeatureVector` returns) and
+        the predictions ``w_{t+1}^T phi_{t+1}`` (a new array).
+    """
+    learn = learn and prev_active is not None
+    nb = td._nb
+    if nb is None or features._nb is None:
+        active = features(angles_rad)
+        if learn:
+            g = td.n_gvfs
+            q = np.asarray(angles_rad, dtype=np.float64)
+            return active, td.update(prev_active, gain * (q if q.shape[0] == g else q[:g]), active,  # type: ignore[arg-type]
+                                     assume_unique=True)
+        return active, td.predict(active, assume_unique=True)
+    q = angles_rad
+    if q.dtype != np.float64:
+        q = q.astype(np.float64)
+    buf = features._spare
+    if buf is None:
+        buf = np.empty(features.n_active_nominal, dtype=np.int64)
+    last = features._last_active
+    prev = prev_active if learn else last
+    out = np.empty(td.n_gvfs)
+    k = nb.features_step(q, *features._nb_args, buf, last, prev, td._m, td._vec, td._ints, td._marks,
+                         gain, td.alpha, learn, prev is last, out)
+    if k < 0:  # the same tiles: the last set again (buf was scratch: keep it)
+        features._spare = buf
+        return last, out
+    features._spare = None
+    active = buf if k == buf.shape[0] else buf[:k]
+    active.flags.writeable = False
+    features._last_active = active
+    return active, out
