@@ -62,12 +62,14 @@ class SimulatedArm(ArmBackend):
         self.clock = clock if clock is not None else SimClock()
         self.lo, self.hi = config.limits_rad(margin=False)
         self.cap = config.speed_cap_rad_s
-        self._neg_cap = -self.cap
+        self._cap_f: list[float] = np.broadcast_to(self.cap, (config.n_joints,)).astype(np.float64).tolist()
         n = config.n_joints
         self._n = n
         q0 = np.zeros(n) if initial_rad is None else np.asarray(initial_rad, dtype=np.float64)
         self.angles_rad = np.clip(q0, self.lo, self.hi)
         self.velocity_rad_s = np.zeros(n)
+        self._moving = False
+        """Some joint has a nonzero velocity (else the angles stay as they are)."""
         self.latency_s = float(latency_s)
         self.noise_std_rad = float(noise_std_rad)
         self.rng = np.random.default_rng(seed)
@@ -78,7 +80,8 @@ class SimulatedArm(ArmBackend):
         self._stale: ArmReading | None = None
         self.watchdog_s = watchdog_s
         """No command for this long: the arm stops (a servo bus watchdog; None: off)."""
-        self._pending: deque[tuple[float, np.ndarray]] = deque()
+        self._pending: deque[tuple[float, np.ndarray, bool]] = deque()
+        """Commands not in force yet: (when they take effect, velocity, any nonzero)."""
         self._t = self.clock.now()
         self._last_send_t = self._t
         self.tracking_tolerance_rad = (
@@ -111,8 +114,9 @@ class SimulatedArm(ArmBackend):
     def _integrate_to(self, t: float) -> None:
         dt = t - self._t
         if dt > 0:
-            q = self.angles_rad + self.velocity_rad_s * dt
-            self.angles_rad = np.minimum(np.maximum(q, self.lo), self.hi)
+            if self._moving:  # at rest (often: one joint at a time moves, many steps none) nothing moves
+                q = self.angles_rad + self.velocity_rad_s * dt
+                self.angles_rad = np.minimum(np.maximum(q, self.lo), self.hi)
             self._t = t
 
     def _advance(self) -> None:
@@ -122,22 +126,24 @@ class SimulatedArm(ArmBackend):
         arrived for ``watchdog_s`` (a host that died or lost the link).
         """
         now = self.clock.now()
-        while self._pending and self._pending[0][0] <= now:
-            t_act, v = self._pending.popleft()
+        pending = self._pending
+        while pending and pending[0][0] <= now:
+            t_act, v, moving = pending.popleft()
             self._integrate_to(t_act)
-            self.velocity_rad_s = v
-        stop_at = float("inf") if self.watchdog_s is None else self._last_send_t + self.watchdog_s
-        if now > stop_at and self.velocity_rad_s.any():
-            self._integrate_to(max(stop_at, self._t))
-            self.velocity_rad_s = np.zeros(self.config.n_joints)
-            self._pending.clear()
-        self._integrate_to(now)
+            self.velocity_rad_s, self._moving = v, moving
+        if self.watchdog_s is not None and self._moving and now > self._last_send_t + self.watchdog_s:
+            self._integrate_to(max(self._last_send_t + self.watchdog_s, self._t))
+            self.velocity_rad_s, self._moving = np.zeros(self.config.n_joints), False
+            pending.clear()
+        if now > self._t:
+            self._integrate_to(now)
 
     def read(self) -> ArmReading:
         if not self.connected or "disconnect" in self.faults:
             raise BackendError("simulated arm: no connection")
         self._advance()
-        if "stale" in self.faults:
+        faults = self.faults
+        if faults and "stale" in faults:
             if self._stale is None:
                 self._stale = ArmReading(self.angles_rad.copy(), self.velocity_rad_s.copy(), self._t)
             return self._stale
@@ -145,7 +151,7 @@ class SimulatedArm(ArmBackend):
         q = self.angles_rad
         if self.noise_std_rad > 0:
             q = q + self.rng.normal(0.0, self.noise_std_rad, q.shape)
-        if self.faults:
+        if faults:
             q = q.copy()
             if "noise" in self.faults:
                 q += self.rng.normal(0.0, _FAULT_NOISE_RAD, q.shape)
@@ -161,28 +167,36 @@ class SimulatedArm(ArmBackend):
         if not self.connected or "disconnect" in self.faults:
             raise BackendError("simulated arm: no connection")
         self._advance()
-        v = np.asarray(velocity_rad_s, dtype=np.float64)
-        if v.shape != (self._n,):
-            raise ValueError(f"expected {self._n} velocities, got shape {v.shape}")
-        if not math.isfinite(np.add.reduce(v)):  # one reduction for the common, finite case
-            v = np.where(np.isfinite(v), v, 0.0)
-        v = np.minimum(np.maximum(v, self._neg_cap), self.cap)
+        v_in = np.asarray(velocity_rad_s, dtype=np.float64)
+        if v_in.shape != (self._n,):
+            raise ValueError(f"expected {self._n} velocities, got shape {v_in.shape}")
+        # Non-finite -> 0, then capped to [-cap, cap]; on plain floats (a handful of joints).
+        out = []
+        moving = False
+        for x, cap in zip(v_in.tolist(), self._cap_f, strict=True):
+            if not -cap <= x <= cap:  # beyond the cap, or NaN (fails both sides)
+                x = 0.0 if not math.isfinite(x) else (cap if x > 0.0 else -cap)
+            if x != 0.0:
+                moving = True
+            out.append(x)
+        v = np.array(out)
         sent = v
         for name in self.faults:
             if name.startswith("stuck:"):
                 # The command goes out; the joint just does not move.
                 v = v.copy()
                 v[self.config.index(name[6:])] = 0.0
+                moving = bool(v.any())
         self._last_send_t = self._t
         latency = self.latency_s + (_SPIKE_LATENCY_S if "latency" in self.faults else 0.0)
         if latency > 0:
-            self._pending.append((self._t + latency, v))
+            self._pending.append((self._t + latency, v, moving))
         else:
-            self.velocity_rad_s = v
+            self.velocity_rad_s, self._moving = v, moving
         return sent
 
     def disconnect(self) -> None:
-        self.velocity_rad_s = np.zeros(self.config.n_joints)
+        self.velocity_rad_s, self._moving = np.zeros(self.config.n_joints), False
         self._pending.clear()
         self.connected = False
 
