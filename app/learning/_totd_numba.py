@@ -57,6 +57,11 @@ from app.learning._totd_layout import (
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
+_DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
+"""A de Bruijn sequence: the top 6 bits of ``(1 << i) * _DEBRUIJN`` differ for every i."""
+_DEBRUIJN_POS = np.zeros(64, dtype=np.int64)
+for _i in range(64):
+    _DEBRUIJN_POS[((0x03F79D71B4CB0A89 << _i) % 2**64) >> 58] = _i
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -103,22 +108,46 @@ def features(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: np.nd
     n_dims = key.shape[0]
     shift = istate[1]
     memory = np.uint64(istate[2])
+    # The keys, a table row per input dimension at a time (contiguous, vectorised).
+    h = table[key[0] + q_rows[0]].copy()
+    for d in range(1, n_dims):
+        row = table[key[d] + q_rows[d]]
+        for t in range(n_tilings):
+            h[t] += row[t]
+    n_words = (istate[2] >> 6) + 1
+    if n_words > 4 * n_tilings:  # a memory far larger than the active set: sort the indices
+        for t in range(n_tilings):
+            x = h[t] ^ salt[t]
+            out[t] = np.int64((x * _GOLDEN) >> np.uint64(shift) if shift >= 0 else _mix64(x) % memory)
+        out[n_tilings] = istate[3]  # the bias: the largest index, last after sorting
+        out.sort()
+        k = 1
+        for r in range(1, n_tilings + 1):
+            if out[r] != out[k - 1]:
+                out[k] = out[r]
+                k += 1
+        return k
+    # Sorted and de-duplicated through a bitmap of the memory (bias included): a bit
+    # per feature (33 words for the paper's 2049, 257 for 16,385), then the set bits
+    # in order; 3-4x faster than sorting the ~100 indices.
+    bits = np.zeros(n_words, dtype=np.uint64)
+    one = np.uint64(1)
     for t in range(n_tilings):
-        h = np.uint64(0)
-        for d in range(n_dims):
-            h += table[key[d] + q_rows[d], t]
-        h ^= salt[t]
-        if shift >= 0:
-            out[t] = np.int64((h * _GOLDEN) >> np.uint64(shift))
-        else:
-            out[t] = np.int64(_mix64(h) % memory)
-    out[n_tilings] = istate[3]  # the bias: the largest index, last after sorting
-    out.sort()
-    k = 1
-    for r in range(1, n_tilings + 1):
-        if out[r] != out[k - 1]:
-            out[k] = out[r]
+        x = h[t] ^ salt[t]
+        i = (x * _GOLDEN) >> np.uint64(shift) if shift >= 0 else _mix64(x) % memory
+        bits[i >> np.uint64(6)] |= one << (i & np.uint64(63))
+    b = np.uint64(istate[3])  # the bias: the largest index, last
+    bits[b >> np.uint64(6)] |= one << (b & np.uint64(63))
+    k = 0
+    zero = np.uint64(0)
+    for wi in range(n_words):
+        w = bits[wi]
+        base = wi * 64
+        while w != zero:
+            low = w & (zero - w)  # the lowest set bit
+            out[k] = base + _DEBRUIJN_POS[(low * _DEBRUIJN) >> np.uint64(58)]
             k += 1
+            w ^= low
     return k
 
 

@@ -111,6 +111,7 @@ class Session:
         # elbow): views instead of fancy-index copies on the hot path.
         self._used_ix: slice | np.ndarray = (
             slice(int(u[0]), int(u[-1]) + 1) if np.array_equal(u, np.arange(u[0], u[-1] + 1)) else u)
+        self._used_is_slice = isinstance(self._used_ix, slice)
         self.control = control
         self.safety = SafetyFilter(lo_all, hi_all, cfg.speed_cap_rad_s, control.dt_s)
         self.features = FeatureVector(task.lo_rad, task.hi_rad, features)
@@ -286,17 +287,18 @@ class Session:
             self._latch(t, self.fault, i)
             return self._record(i, t, user, q, zeros, zeros, False)
 
-        v, self.state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
+        v, state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
+        self.state = state
         if info.toggled:
             task.on_toggle()
-            self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))
+            self.events.append(SessionEvent("toggle", t, i, self.joints[state.attended]))
         # The whole arm's command as plain floats: zero for the joints not controlled.
         v_all = [0.0] * len(q_list)
         ix = self._used_ix
-        if isinstance(ix, slice):
-            v_all[ix] = v.tolist()
+        if self._used_is_slice:
+            v_all[ix] = v.tolist()  # type: ignore[index]
         else:
-            for j, x in zip(ix.tolist(), v.tolist(), strict=True):
+            for j, x in zip(ix.tolist(), v.tolist(), strict=True):  # type: ignore[union-attr]
                 v_all[j] = x
         safe = self.safety.apply_floats(v_all, q_list)
         try:
@@ -308,7 +310,11 @@ class Session:
             before = self._track_prev[2] if self._track_prev is not None else self._zeros_all
             # (reading, time it was taken, command sent now, command in force until then, when)
             self._track_prev = (q_all, reading.time_s, sent, before, self.clock.now())
-        return self._record(i, t, user, q, v, sent[self._used_ix], info.dpcc_engaged)
+        # self._record(...), inlined: this is every step's return.
+        self.last = rec = StepRecord(
+            i, t, self.control.mode, state.attended, float(user.signal), bool(user.toggle), q, pred,
+            sent[ix], v, info.dpcc_engaged, self.td.delta, len(task.circuits), self.fault)
+        return rec
 
     def _tracking_fault(self, q_all: np.ndarray, t_read: float, t: float, i: int) -> bool:
         """Latch a fault when the arm does not do what it was told (stuck joint,

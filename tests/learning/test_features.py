@@ -138,7 +138,7 @@ def test_runs_on_the_chosen_backend(backend: str) -> None:
 
 
 @pytest.mark.skipif(not numba_available(), reason="numba not installed")
-@pytest.mark.parametrize("memory_size", [2048, 16384, 1000])  # 1000: not a power of two
+@pytest.mark.parametrize("memory_size", [2048, 16384, 1000, 65536])  # 1000: not a power of two; 65536: sorted, not a bitmap
 def test_both_paths_give_identical_indices_and_traces(memory_size: int) -> None:
     cfg = FeatureConfig(memory_size=memory_size)
     a = FeatureVector(LO, HI, cfg, backend="numpy")
