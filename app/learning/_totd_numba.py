@@ -134,8 +134,8 @@ def features(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: np.nd
     one = np.uint64(1)
     for t in range(n_tilings):
         x = h[t] ^ salt[t]
-        i = (x * _GOLDEN) >> np.uint64(shift) if shift >= 0 else _mix64(x) % memory
-        bits[i >> np.uint64(6)] |= one << (i & np.uint64(63))
+        slot = (x * _GOLDEN) >> np.uint64(shift) if shift >= 0 else _mix64(x) % memory
+        bits[slot >> np.uint64(6)] |= one << (slot & np.uint64(63))
     b = np.uint64(istate[3])  # the bias: the largest index, last
     bits[b >> np.uint64(6)] |= one << (b & np.uint64(63))
     k = 0

@@ -296,7 +296,7 @@ class Session:
         v_all = [0.0] * len(q_list)
         ix = self._used_ix
         if self._used_is_slice:
-            v_all[ix] = v.tolist()  # type: ignore[index]
+            v_all[ix] = v.tolist()
         else:
             for j, x in zip(ix.tolist(), v.tolist(), strict=True):  # type: ignore[union-attr]
                 v_all[j] = x
