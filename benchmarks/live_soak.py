@@ -1,6 +1,6 @@
 """The live system under its intended use: dashboard open in a browser, API polled.
 
-    python benchmarks/live_soak.py [--duration 300] [--poll-hz 20] [--json out.json]
+    python benchmarks/live_soak.py [--duration 300] [--poll-hz 20] [--gvfs N] [--json out.json]
 
 Starts ``python -m app serve`` (simulated arm, simulated user on the waypoint task)
 on free loopback ports, measures the time from launching ``serve`` to the first
@@ -10,6 +10,8 @@ Playwright), keeps that dashboard open while a client polls ``GET /api/state`` a
 RSS, CPU time and the loop's own timing from ``/api/metrics``. Prints the loop's
 mean period and p99 lateness over the run, overruns, RSS first/last/max, the serve
 process's CPU use, and the poller's request latency. Bounded and self-stopping.
+``--gvfs 6000`` serves with a Horde of that many GVFs learning every tick
+(``benchmarks/bench_horde_loop.py --serve-gvfs``).
 """
 
 from __future__ import annotations
@@ -68,6 +70,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=300.0)
     ap.add_argument("--poll-hz", type=float, default=20.0)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--gvfs", type=int, default=2, help="GVFs learned every tick (2: the session's own)")
     args = ap.parse_args()
     if shutil.which("chromium") is None:
         sys.exit("needs Debian's chromium (apt-get install chromium)")
@@ -76,10 +79,14 @@ def main() -> None:
     api, viser = _free_port(), _free_port()
     tmp = Path(tempfile.mkdtemp(prefix="soak-"))
     t_launch = time.monotonic()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "app", "serve", "--api-port", str(api), "--viser-port", str(viser),
-         "--record-dir", str(tmp / "rec"), "--checkpoint", str(tmp / "ck.npz")],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    serve = [sys.executable, "-m", "app", "serve"]
+    if args.gvfs > 2:
+        serve = [sys.executable, str(Path(__file__).with_name("bench_horde_loop.py")), "--serve-gvfs",
+                 str(args.gvfs), "--"]
+    opts = ["--api-port", str(api), "--viser-port", str(viser), "--record-dir", str(tmp / "rec")]
+    # (the benchmark's Horde wrapper has no checkpoint form)
+    opts += ["--checkpoint", str(tmp / "ck.npz") if args.gvfs <= 2 else "none"]
+    proc = subprocess.Popen(serve + opts, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     base = f"http://127.0.0.1:{api}"
     result: dict[str, Any] = {}
     try:

@@ -171,14 +171,10 @@ class SimulatedArm(ArmBackend):
         if v_in.shape != (self._n,):
             raise ValueError(f"expected {self._n} velocities, got shape {v_in.shape}")
         # Non-finite -> 0, then capped to [-cap, cap]; on plain floats (a handful of joints).
-        out = []
-        moving = False
-        for x, cap in zip(v_in.tolist(), self._cap_f, strict=True):
-            if not -cap <= x <= cap:  # beyond the cap, or NaN (fails both sides)
-                x = 0.0 if not math.isfinite(x) else (cap if x > 0.0 else -cap)
-            if x != 0.0:
-                moving = True
-            out.append(x)
+        # (NaN fails both sides of the range test.)
+        out = [x if -c <= x <= c else (0.0 if not math.isfinite(x) else (c if x > 0.0 else -c))
+               for x, c in zip(v_in.tolist(), self._cap_f, strict=True)]
+        moving = any(out)
         v = np.array(out)
         sent = v
         for name in self.faults:

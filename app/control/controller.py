@@ -68,8 +68,8 @@ def user_signal(user: UserInput, settings: ControlSettings) -> float:
     """The signal as used: non-finite -> 0, clipped to [-1, 1], the deadband -> 0."""
     u = float(user.signal)
     if not math.isfinite(u):
-        u = 0.0
-    u = min(1.0, max(-1.0, u))
+        return 0.0
+    u = 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)  # clip (conditionals: cheaper than min/max calls)
     return 0.0 if abs(u) <= settings.deadband else u
 
 
@@ -124,7 +124,8 @@ def control_step(
     # floats: the same operations as dpcc_velocity and np.clip for a handful of joints.)
     rk = settings.rate_hz * settings.k
     cap = settings.automation_speed_cap_rad_s
-    auto = [min(max((p - q) * rk, -cap), cap)
+    neg = -cap
+    auto = [cap if (x := (p - q) * rk) > cap else (neg if x < neg else x)
             for p, q in zip(prediction_rad.tolist(), angles_rad.tolist(), strict=True)]
     auto[att] = u * settings.user_speed_rad_s
     return np.array(auto), state, StepInfo(False, moving, True, u)

@@ -154,8 +154,18 @@ def features(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: np.nd
 @njit(cache=True, nogil=True, boundscheck=False)
 def _gather(m: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:
     """``out = sum_i m[idx[i]]`` (rows of a C-contiguous 2-D array)."""
-    out[:] = 0.0
     n_cols = out.shape[0]
+    if n_cols == 4:  # the paper's 2 GVFs: sums in registers, 2x faster (the same additions in order)
+        a0 = a1 = a2 = a3 = 0.0
+        for r in range(idx.shape[0]):
+            i = idx[r]
+            a0 += m[i, 0]
+            a1 += m[i, 1]
+            a2 += m[i, 2]
+            a3 += m[i, 3]
+        out[0], out[1], out[2], out[3] = a0, a1, a2, a3
+        return
+    out[:] = 0.0
     for r in range(idx.shape[0]):
         row = m[idx[r]]
         for c in range(n_cols):
@@ -265,13 +275,24 @@ def step(m: np.ndarray, vec: np.ndarray, ints: np.ndarray, marks: np.ndarray,
         col[g + j] = inc
         acc[j] += delta[j] * scale[j]
     live, hit = marks[0], marks[1]
-    for r in range(active.shape[0]):
-        i = active[r]
-        row = m[i]
-        for c in range(2 * g):
-            row[c] += col[c]
-        live[i] = 1
-        hit[i] = 1
+    if g == 2:  # as in _gather: the column in registers
+        c0, c1, c2, c3 = col[0], col[1], col[2], col[3]
+        for r in range(active.shape[0]):
+            i = active[r]
+            m[i, 0] += c0
+            m[i, 1] += c1
+            m[i, 2] += c2
+            m[i, 3] += c3
+            live[i] = 1
+            hit[i] = 1
+    else:
+        for r in range(active.shape[0]):
+            i = active[r]
+            row = m[i]
+            for c in range(2 * g):
+                row[c] += col[c]
+            live[i] = 1
+            hit[i] = 1
     if folding:  # the sums of step 1 predate the fold: gather afresh
         _gather(m, active_next, sn)
         for j in range(g):

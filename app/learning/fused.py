@@ -42,7 +42,8 @@ def learn_angles(features: FeatureVector, td: TrueOnlineTD, angles_rad: np.ndarr
         the predictions ``w_{t+1}^T phi_{t+1}`` (a new array).
     """
     learn = learn and prev_active is not None
-    nb = td._nb
+    # (Anything else with TrueOnlineTD's update/predict, e.g. a benchmark's wrapper, composes.)
+    nb = td._nb if type(td) is TrueOnlineTD else None
     if nb is None or features._nb is None:
         active = features(angles_rad)
         if learn:
