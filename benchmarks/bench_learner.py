@@ -26,10 +26,15 @@ import argparse
 import statistics
 import time
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
-from app.learning.features import FeatureConfig, FeatureVector
-from app.learning.gvf import TrueOnlineTD, numba_available
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's app, not an installed one
+
+from app.learning.features import FeatureConfig, FeatureVector  # noqa: E402
+from app.learning.gvf import TrueOnlineTD, numba_available  # noqa: E402
 
 BUDGET_S = 1.0 / 30.0
 

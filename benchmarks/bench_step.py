@@ -21,22 +21,26 @@ import argparse
 import os
 import statistics
 import time
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from app.arms.config import load_arm_config
-from app.arms.sim import SimulatedArm
-from app.control.controller import ControllerState, UserInput, control_step
-from app.control.safety import SafetyFilter
-from app.control.settings import ControlSettings
-from app.experiment.runner import ExperimentConfig, run_experiment
-from app.inputs.simulated_user import SimulatedUser, UserModelConfig
-from app.learning.features import FeatureVector
-from app.learning.gvf import TrueOnlineTD
-from app.session.clock import SimClock
-from app.session.session import Session
-from app.tasks import load_task
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's app, not an installed one
+
+from app.arms.config import load_arm_config  # noqa: E402
+from app.arms.sim import SimulatedArm  # noqa: E402
+from app.control.controller import ControllerState, UserInput, control_step  # noqa: E402
+from app.control.safety import SafetyFilter  # noqa: E402
+from app.control.settings import ControlSettings  # noqa: E402
+from app.experiment.runner import ExperimentConfig, run_experiment  # noqa: E402
+from app.inputs.simulated_user import SimulatedUser, UserModelConfig  # noqa: E402
+from app.learning.features import FeatureVector  # noqa: E402
+from app.learning.gvf import TrueOnlineTD  # noqa: E402
+from app.session.clock import SimClock  # noqa: E402
+from app.session.session import Session  # noqa: E402
+from app.tasks import load_task  # noqa: E402
 
 
 def full_step_cost(n_gvfs: int, steps: int, seed: int = 0) -> float:

@@ -20,7 +20,7 @@ import numpy as np
 from app.learning.features import FeatureVector
 from app.learning.gvf import TrueOnlineTD
 
-__all__ = ["learn_angles"]
+__all__ = ["learn_angles", "AngleStep"]
 
 
 def learn_angles(features: FeatureVector, td: TrueOnlineTD, angles_rad: np.ndarray,
@@ -71,3 +71,48 @@ def learn_angles(features: FeatureVector, td: TrueOnlineTD, angles_rad: np.ndarr
     active.flags.writeable = False
     features._last_active = active
     return active, out
+
+
+class AngleStep:
+    """:func:`learn_angles` bound to one feature vector and one learner, with their
+    arrays looked up once: the session's per-step call (about a microsecond less).
+
+    Falls back to :func:`learn_angles` whenever the compiled path does not apply
+    (numpy backend, a learner switched to numpy, a learner that is not a
+    :class:`TrueOnlineTD`). The caller rebuilds it when it swaps either object.
+    """
+
+    def __init__(self, features: FeatureVector, td: TrueOnlineTD) -> None:
+        self.features, self.td = features, td
+        self._nb = td._nb if type(td) is TrueOnlineTD and features._nb is not None else None
+        if self._nb is not None:
+            self._fargs = features._nb_args
+            self._targs = (td._m, td._vec, td._ints, td._marks)
+            self._n_out = td.n_gvfs
+            self._n_buf = features.n_active_nominal
+
+    def __call__(self, angles_rad: np.ndarray, prev_active: np.ndarray | None, gain: np.ndarray,
+                 learn: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        td, features = self.td, self.features
+        nb = self._nb
+        if nb is None or td._nb is not nb:
+            return learn_angles(features, td, angles_rad, prev_active, gain, learn)
+        learn = learn and prev_active is not None
+        buf = features._spare
+        if buf is None:
+            buf = np.empty(self._n_buf, dtype=np.int64)
+        last = features._last_active
+        prev = prev_active if learn else last
+        fstate, istate, table = self._fargs
+        m, vec, ints, marks = self._targs
+        out = np.empty(self._n_out)
+        k = nb.features_step(angles_rad, fstate, istate, table, buf, last, prev, m, vec, ints, marks,
+                             gain, td.alpha, learn, prev is last, out)
+        if k < 0:
+            features._spare = buf
+            return last, out
+        features._spare = None
+        active = buf if k == buf.shape[0] else buf[:k]
+        active.flags.writeable = False
+        features._last_active = active
+        return active, out

@@ -32,7 +32,7 @@ from app.control.controller import ControllerState, UserInput
 from app.control.safety import SafetyFilter
 from app.control.settings import ControlSettings
 from app.learning.features import FeatureConfig, FeatureVector
-from app.learning.fused import learn_angles
+from app.learning.fused import AngleStep
 from app.learning.gvf import TrueOnlineTD
 from app.learning.settings import LearnerSettings
 from app.session.assist_hook import AssistHook
@@ -131,6 +131,7 @@ class Session:
         self.fault: str | None = None
         self.events: list[SessionEvent] = []
         self._prev_active: np.ndarray | None = None
+        self._learn = AngleStep(self.features, self.td)
         self._one_minus_gamma = 1.0 - self.td.gamma
         self.prediction = np.array(task.lo_rad, dtype=np.float64)
         self.angles = np.array(task.start_rad, dtype=np.float64)
@@ -271,7 +272,10 @@ class Session:
         learning = self.learner_settings.learning
         # phi_{t+1}, then learn phi_t -> phi_{t+1} with cumulant (1 - gamma) theta (or predict):
         # one compiled call when numba is there.
-        active, pred = learn_angles(self.features, self.td, q, self._prev_active, self._one_minus_gamma, learning)
+        learn = self._learn
+        if learn.td is not self.td or learn.features is not self.features:  # swapped (a benchmark's Horde)
+            learn = self._learn = AngleStep(self.features, self.td)
+        active, pred = learn(q, self._prev_active, self._one_minus_gamma, learning)
         self.assist.learn(self._prev_active, active, q, learning)
         self._prev_active = active
         self.prediction = pred

@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from app.learning.features import FeatureVector
-from app.learning.fused import learn_angles
+from app.learning.fused import AngleStep, learn_angles
 from app.learning.gvf import TrueOnlineTD, numba_available
 
 LO, HI = np.array([-0.45, -0.05, -1.0]), np.array([0.45, 0.40, 1.0])
@@ -29,11 +29,13 @@ def _walk(n_joints: int, steps: int, seed: int) -> np.ndarray:
     return np.clip(LO[:n_joints] + 0.3 + np.cumsum(moves, axis=0), LO[:n_joints], HI[:n_joints])
 
 
+@pytest.mark.parametrize("bound", [False, True])
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n_joints", [2, 3])
-def test_fused_step_equals_features_then_update_bit_for_bit(backend: str, n_joints: int) -> None:
+def test_fused_step_equals_features_then_update_bit_for_bit(backend: str, n_joints: int, bound: bool) -> None:
     fa, ta = _pair(n_joints, backend)
     fb, tb = _pair(n_joints, backend)
+    stepper = AngleStep(fb, tb)
     gain = 1.0 - ta.gamma
     prev_a = prev_b = None
     reused = 0
@@ -46,7 +48,10 @@ def test_fused_step_equals_features_then_update_bit_for_bit(backend: str, n_join
             pa = ta.update(prev_a, gain * q, act_a, assume_unique=True)
         else:
             pa = ta.predict(act_a, assume_unique=True)
-        act_b, pb = learn_angles(fb, tb, q, prev_b, gain, learn)
+        if bound:
+            act_b, pb = stepper(q, prev_b, gain, learn)
+        else:
+            act_b, pb = learn_angles(fb, tb, q, prev_b, gain, learn)
         reused += act_b is prev_b
         assert_array_equal(act_b, act_a)
         assert not act_b.flags.writeable
@@ -80,3 +85,20 @@ def test_fused_step_refuses_angles_that_do_not_fit() -> None:
         learn_angles(fv, td, np.zeros(3), None, 1.0 - td.gamma)
     with pytest.raises(ValueError):
         learn_angles(fv, td, np.zeros(2), None, np.ones(3))
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+def test_bound_step_follows_a_learner_switched_to_numpy() -> None:
+    fa, ta = _pair(2, "numba")
+    fb, tb = _pair(2, "numba")
+    stepper = AngleStep(fb, tb)
+    gain = 1.0 - ta.gamma
+    prev_a = prev_b = None
+    for i, q in enumerate(_walk(2, 120, seed=7)):
+        if i == 60:
+            ta.backend = tb.backend = "numpy"
+        act_a = fa(q)
+        pa = ta.update(prev_a, gain * q, act_a, assume_unique=True) if prev_a is not None else ta.predict(act_a)
+        prev_b, pb = stepper(q, prev_b, gain)
+        prev_a = act_a
+        assert_array_equal(pb, pa)
