@@ -91,6 +91,11 @@ class AngleStep:
             self._n_out = td.n_gvfs
             self._n_buf = features.n_active_nominal
 
+    def __reduce__(self) -> tuple[type[AngleStep], tuple[FeatureVector, TrueOnlineTD]]:
+        # Copies and pickles rebuild from (copies of) the two objects, so the arrays
+        # looked up are theirs (a deep copy of the cached ones would be stale).
+        return (AngleStep, (self.features, self.td))
+
     def __call__(self, angles_rad: np.ndarray, prev_active: np.ndarray | None, gain: np.ndarray,
                  learn: bool = True) -> tuple[np.ndarray, np.ndarray]:
         td, features = self.td, self.features

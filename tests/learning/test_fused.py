@@ -102,3 +102,31 @@ def test_bound_step_follows_a_learner_switched_to_numpy() -> None:
         prev_b, pb = stepper(q, prev_b, gain)
         prev_a = act_a
         assert_array_equal(pb, pa)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_copied_bound_step_drives_the_copies(backend: str) -> None:
+    """copy.deepcopy (a compare branches a run) gives a step on the copied objects."""
+    import copy
+
+    fv, td = _pair(2, backend)
+    stepper = AngleStep(fv, td)
+    gain = 1.0 - td.gamma
+    prev = None
+    walk = _walk(2, 80, seed=3)
+    for q in walk[:40]:
+        prev, _ = stepper(q, prev, gain)
+    # As app.experiment.compare branches a run: the learner cloned through its checkpoint
+    # (it holds a module, which deepcopy refuses), the rest deep-copied around it.
+    state = td.state_dict()
+    clone = TrueOnlineTD(fv.n_features, 2, td.alpha, td.lam, td.gamma, backend=backend)  # type: ignore[arg-type]
+    clone.load_state_dict(state)
+    c = copy.deepcopy({"step": stepper, "fv": fv, "td": td, "prev": prev}, {id(td): clone})
+    assert c["step"].td is c["td"] and c["step"].features is c["fv"]
+    p2 = c["prev"]
+    for q in walk[40:]:
+        prev, pa = stepper(q, prev, gain)
+        p2, pb = c["step"](q, p2, gain)
+        assert_array_equal(pb, pa)
+    assert_array_equal(c["td"].w, td.w)
+    assert c["td"]._m is not td._m
