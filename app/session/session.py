@@ -32,6 +32,7 @@ from app.control.controller import ControllerState, UserInput
 from app.control.safety import SafetyFilter
 from app.control.settings import ControlSettings
 from app.learning.features import FeatureConfig, FeatureVector
+from app.learning.fused import AngleStep
 from app.learning.gvf import TrueOnlineTD
 from app.learning.settings import LearnerSettings
 from app.session.assist_hook import AssistHook
@@ -110,6 +111,7 @@ class Session:
         # elbow): views instead of fancy-index copies on the hot path.
         self._used_ix: slice | np.ndarray = (
             slice(int(u[0]), int(u[-1]) + 1) if np.array_equal(u, np.arange(u[0], u[-1] + 1)) else u)
+        self._used_is_slice = isinstance(self._used_ix, slice)
         self.control = control
         self.safety = SafetyFilter(lo_all, hi_all, cfg.speed_cap_rad_s, control.dt_s)
         self.features = FeatureVector(task.lo_rad, task.hi_rad, features)
@@ -129,6 +131,7 @@ class Session:
         self.fault: str | None = None
         self.events: list[SessionEvent] = []
         self._prev_active: np.ndarray | None = None
+        self._learn = AngleStep(self.features, self.td)
         self._one_minus_gamma = 1.0 - self.td.gamma
         self.prediction = np.array(task.lo_rad, dtype=np.float64)
         self.angles = np.array(task.start_rad, dtype=np.float64)
@@ -266,12 +269,13 @@ class Session:
         self.angles = q
         self.angles_all = q_all
 
-        active = self.features(q)
         learning = self.learner_settings.learning
-        if learning and self._prev_active is not None:
-            pred = self.td.update(self._prev_active, self._one_minus_gamma * q, active, assume_unique=True)
-        else:
-            pred = self.td.predict(active, assume_unique=True)
+        # phi_{t+1}, then learn phi_t -> phi_{t+1} with cumulant (1 - gamma) theta (or predict):
+        # one compiled call when numba is there.
+        learn = self._learn
+        if learn.td is not self.td or learn.features is not self.features:  # swapped (a benchmark's Horde)
+            learn = self._learn = AngleStep(self.features, self.td)
+        active, pred = learn(q, self._prev_active, self._one_minus_gamma, learning)
         self.assist.learn(self._prev_active, active, q, learning)
         self._prev_active = active
         self.prediction = pred
@@ -287,17 +291,18 @@ class Session:
             self._latch(t, self.fault, i)
             return self._record(i, t, user, q, zeros, zeros, False)
 
-        v, self.state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
+        v, state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
+        self.state = state
         if info.toggled:
             task.on_toggle()
-            self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))
+            self.events.append(SessionEvent("toggle", t, i, self.joints[state.attended]))
         # The whole arm's command as plain floats: zero for the joints not controlled.
         v_all = [0.0] * len(q_list)
         ix = self._used_ix
-        if isinstance(ix, slice):
+        if self._used_is_slice:
             v_all[ix] = v.tolist()
         else:
-            for j, x in zip(ix.tolist(), v.tolist(), strict=True):
+            for j, x in zip(ix.tolist(), v.tolist(), strict=True):  # type: ignore[union-attr]
                 v_all[j] = x
         safe = self.safety.apply_floats(v_all, q_list)
         try:
@@ -309,7 +314,11 @@ class Session:
             before = self._track_prev[2] if self._track_prev is not None else self._zeros_all
             # (reading, time it was taken, command sent now, command in force until then, when)
             self._track_prev = (q_all, reading.time_s, sent, before, self.clock.now())
-        return self._record(i, t, user, q, v, sent[self._used_ix], info.dpcc_engaged)
+        # self._record(...), inlined: this is every step's return.
+        self.last = rec = StepRecord(
+            i, t, self.control.mode, state.attended, float(user.signal), bool(user.toggle), q, pred,
+            sent[ix], v, info.dpcc_engaged, self.td.delta, len(task.circuits), self.fault)
+        return rec
 
     def _tracking_fault(self, q_all: np.ndarray, t_read: float, t: float, i: int) -> bool:
         """Latch a fault when the arm does not do what it was told (stuck joint,
