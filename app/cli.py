@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from app.experiment.runner import ExperimentConfig
 
 from app.core.paths import check_output_dir, check_output_file
+from app.control.switching import SWITCHINGS
 
 __all__ = ["main"]
 
@@ -51,6 +52,8 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--assist-param", action="append", default=[], metavar="NAME=VALUE",
                    help="a parameter of the assistance (repeatable; ranges in --list-assists)")
     p.add_argument("--list-assists", action="store_true", help="list the assistance strategies and exit")
+    p.add_argument("--switching", default="fixed", metavar="NAME",
+                   help="which joint a toggle reaches: " + "; ".join(f"{k}: {v}" for k, v in SWITCHINGS.items()))
     p.add_argument("--arm-profile", choices=sorted(ARM_PROFILE_NAMES), default="ideal",
                    help="simulated arm: ideal (exact readings, no latency) or mx (one-tick reading noise, "
                    "40 ms latency, as MX servos); scoring is on the true angles either way")
@@ -273,6 +276,7 @@ def _run_experiment(args: argparse.Namespace) -> int:
             seed=args.seed, k=args.k, gamma=args.gamma, rate_hz=args.rate_hz,
             assist=args.assist, assist_params=parse_assignments(args.assist_param),
             user=spec.config, user_profile=spec.profile, arm_profile=args.arm_profile,
+            switching=args.switching,
         )
         from app.control.settings import ControlSettings
         from app.learning.settings import LearnerSettings

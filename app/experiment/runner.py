@@ -25,6 +25,7 @@ from app.arms.config import load_arm_config
 from app.arms.sim import SimulatedArm
 from app.control.assist import AssistSelection, select_assist
 from app.control.settings import PAPER_K, ControlSettings
+from app.control.switching import check_switching
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.features import FeatureConfig
 from app.learning.settings import LearnerSettings
@@ -89,6 +90,9 @@ class ExperimentConfig:
     """Assistance of the second phase (``python -m app experiment --list-assists``)."""
     assist_params: Mapping[str, float] = field(default_factory=dict)
     """Overrides of the strategy's parameters (validated against its ranges)."""
+    switching: str = "fixed"
+    """Which joint a toggle reaches (:mod:`app.control.switching`): ``fixed`` (the paper's
+    cyclic order) or ``adaptive`` (learned order of upcoming use), in both phases."""
 
     def __post_init__(self) -> None:
         if self.arm_profile not in ARM_PROFILES:
@@ -104,6 +108,7 @@ class ExperimentConfig:
         else:
             ControlSettings(rate_hz=self.rate_hz, k=self.k)
         self.selection()  # refuse a bad assistance name or parameter here, with its message
+        check_switching(self.switching)
 
     def selection(self) -> AssistSelection:
         return select_assist(self.assist, self.assist_params)
@@ -161,7 +166,7 @@ def build_run(cfg: ExperimentConfig, *, learn_assist: bool | None = None) -> Run
     control = ControlSettings(mode="tpc" if cfg.train_circuits > 0 else "dpcc", k=k, rate_hz=cfg.rate_hz)
     learner = LearnerSettings(gamma=(cfg.gamma,), lambda_=cfg.lambda_, alpha=cfg.alpha)
     session = Session(backend, task, clock, control=control, learner=learner, features=FeatureConfig(),
-                      assist=cfg.selection(), learn_assist=learn_assist)
+                      assist=cfg.selection(), learn_assist=learn_assist, switching=cfg.switching)
     user_cfg = replace(cfg.user, seed=cfg.seed)
     user = SimulatedUser(task, cfg.rate_hz, user_cfg)
     return Run(cfg, task, clock, backend, session, user)

@@ -61,6 +61,8 @@ def save_checkpoint(session: Session, path: str | Path) -> Path:
     }
     # The assistance learner (GVF bank and confidence terms), when the session has one.
     arrays.update(session.assist.state_dict())
+    # The usage predictions of adaptive switching, when the session has them.
+    arrays.update(session.switching.state_dict())
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
@@ -133,8 +135,19 @@ def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
         assist_state = session.assist.prepare_load(data)
     except ValueError as e:
         raise CheckpointError(f"checkpoint {path}: assistance learner does not fit ({e})") from None
+    if session.switching.usage is not None and any(k.startswith("switch_") for k in data):
+        try:
+            scratch_sw = TrueOnlineTD(session.td.n_features, session.switching.n_joints, 0.1, 0.0, 0.0,
+                                      backend="numpy")
+            sw_state = {k[len("switch_"):]: v for k, v in data.items() if k.startswith("switch_")}
+            scratch_sw.load_state_dict(sw_state)
+            if not np.isfinite(np.asarray(sw_state["w"], dtype=np.float64)).all():
+                raise ValueError("non-finite weights")
+        except (KeyError, ValueError) as e:
+            raise CheckpointError(f"checkpoint {path}: switching predictions do not fit ({e})") from None
     session.set_learner(learner)
     session.td.load_state_dict(state)
+    session.switching.load_state_dict(data)
     session.assist.finish_load(assist_state)
     session.features.traces = None if np.isnan(tr).any() else tr
     session._prev_active = None if pa.size == 0 else pa.astype(np.int64)

@@ -21,7 +21,7 @@ runners differ only in where inputs come from and how time passes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -37,6 +37,7 @@ from app.learning.settings import LearnerSettings
 from app.session.assist_hook import AssistHook
 from app.session.clock import Clock
 from app.session.scoring import ScoringAngles
+from app.session.switch_hook import SwitchHook
 from app.tasks import Task, TaskEvent
 
 __all__ = ["Session", "StepRecord", "SessionEvent"]
@@ -92,6 +93,7 @@ class Session:
         features: FeatureConfig = FeatureConfig(),
         assist: AssistSelection | None = None,
         learn_assist: bool | None = None,
+        switching: str = "fixed",
     ) -> None:
         self.backend = backend
         self.clock = clock
@@ -124,6 +126,9 @@ class Session:
         # learn_assist=True), its learned bank and confidence terms.
         self.assist = AssistHook(self.features, task.lo_rad, alpha=learner.alpha / n_active,
                                  lam=learner.lambda_, selection=assist, learn=learn_assist)
+        # Which joint a toggle reaches (app/control/switching.py); "fixed" changes nothing.
+        self.switching = SwitchHook(switching, self.features.n_features, len(self.joints),
+                                    alpha=learner.alpha / n_active, lam=learner.lambda_, rate_hz=control.rate_hz)
         self.state = ControllerState()
         self.step_index = 0
         self.fault: str | None = None
@@ -173,10 +178,12 @@ class Session:
         )
         self._one_minus_gamma = 1.0 - self.td.gamma
         self.assist.set_learner(s.alpha / self.features.n_active_nominal, s.lambda_)
+        self.switching.set_learner(s.alpha / self.features.n_active_nominal, s.lambda_)
         self.learner_settings = s
         if resume:
             self.td.reset_traces()
             self.assist.reset_traces()
+            self.switching.reset_traces()
 
     def reset_learner(self) -> None:
         """Forget everything learned (weights back to the paper's initialisation)."""
@@ -186,6 +193,10 @@ class Session:
         self.features.reset()
         self._prev_active = None
         self.assist.reset()
+        sw = self.switching
+        self.switching = SwitchHook(sw.name, self.features.n_features, len(self.joints),
+                                    alpha=self.learner_settings.alpha / n_active, lam=self.learner_settings.lambda_,
+                                    rate_hz=self.control.rate_hz)
 
     def clear_fault(self) -> None:
         self.fault = None
@@ -202,8 +213,9 @@ class Session:
         """
         new = Session(backend, self.task, self.clock, control=self.control, learner=self.learner_settings,
                       features=self.features.config, assist=self.assist.selection,
-                      learn_assist=self.assist.force_learn or None)
+                      learn_assist=self.assist.force_learn or None, switching=self.switching.name)
         new.td.load_state_dict(self.td.state_dict())
+        new.switching.load_state_dict(self.switching.state_dict())
         new.assist.finish_load(new.assist.prepare_load(self.assist.state_dict()))
         new.features.traces = self.features.traces
         return new
@@ -273,6 +285,10 @@ class Session:
         else:
             pred = self.td.predict(active, assume_unique=True)
         self.assist.learn(self._prev_active, active, q, learning)
+        switching = self.switching
+        reorders = switching.reorders
+        if reorders:
+            switching.learn(self._prev_active, active, learning)
         self._prev_active = active
         self.prediction = pred
 
@@ -287,7 +303,12 @@ class Session:
             self._latch(t, self.fault, i)
             return self._record(i, t, user, q, zeros, zeros, False)
 
+        left = self.state.attended
         v, self.state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
+        if reorders:
+            if info.toggled:
+                self.state = replace(self.state, attended=switching.on_toggle(left))
+            switching.after_step(self.state.attended, info.user_moving, info.toggled)
         if info.toggled:
             task.on_toggle()
             self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))

@@ -1,0 +1,95 @@
+"""Which joint a toggle moves attention to: the switching strategies.
+
+TPC's toggle moves the user's attention from one joint to another. With two joints
+there is only one other joint; with ``n`` a fixed cyclic order costs up to ``n - 1``
+toggles to reach the one wanted (Herlant et al. 2016: mode switching took 17.4% of
+task time on an assistive arm). A switching strategy decides the order in which the
+joints are offered, one toggle at a time; the user hears each joint's name (as in
+the paper) and toggles again until it is the one they want.
+
+* ``fixed``: today's cyclic order of the task's joints, ``(i + 1) mod n`` (the paper's).
+* ``adaptive`` (Pilarski et al. 2012; Edwards et al. 2016): a GVF per joint predicts its
+  upcoming use (:mod:`app.learning.usage`: cumulant 1 while that joint is driven, a
+  horizon of a few seconds, on the session's features). On the first toggle of a
+  *switch* the joints are ranked by that prediction, highest first, the one just left
+  skipped (it comes last, so a full cycle still reaches every joint); further toggles
+  of the same switch (no movement since the last toggle) walk down that list.
+
+The strategies here are pure: :func:`adaptive_offer` ranks, :class:`SwitchState` is the
+small memory of a switch in progress, :func:`next_joint` is the rule for one toggle.
+What learns the predictions lives in :mod:`app.learning.usage`; the session wires the
+two (:mod:`app.session.switch_hook`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SWITCHINGS", "SwitchState", "adaptive_offer", "check_switching", "fixed_offer", "next_joint"]
+
+SWITCHINGS: dict[str, str] = {
+    "fixed": "the task's joints in their cyclic order (the paper's toggle)",
+    "adaptive": "joints offered in the order of a learned prediction of their upcoming use, the one just left last",
+}
+"""The strategies by name, with one line each (for the CLI help and error messages)."""
+
+
+def check_switching(name: str) -> str:
+    """``name`` if it is a switching strategy; ValueError with the choices otherwise."""
+    if name not in SWITCHINGS:
+        raise ValueError(f"unknown switching {name!r}; choose one of {sorted(SWITCHINGS)}")
+    return name
+
+
+def fixed_offer(left: int, n: int) -> tuple[int, ...]:
+    """The cyclic order after joint ``left``: ``left + 1, left + 2, ..., left`` (mod ``n``)."""
+    return tuple((left + i) % n for i in range(1, n + 1))
+
+
+def adaptive_offer(left: int, predictions: np.ndarray) -> tuple[int, ...]:
+    """The joints other than ``left`` by predicted upcoming use (highest first), then ``left``.
+
+    Ties (e.g. before anything is learned, all predictions equal) keep the cyclic order
+    after ``left``, so an untrained adaptive switcher behaves like ``fixed``.
+    """
+    p = np.asarray(predictions, dtype=np.float64)
+    n = p.shape[0]
+    if not 0 <= left < n:
+        raise ValueError(f"joint {left} outside 0..{n - 1}")
+    cyclic = fixed_offer(left, n)[:-1]
+    # Stable sort on -p over the cyclic order: equal predictions keep the cyclic order.
+    p = np.where(np.isfinite(p), p, -np.inf)
+    ranked = sorted(cyclic, key=lambda j: -p[j])
+    return (*ranked, left)
+
+
+@dataclass(frozen=True)
+class SwitchState:
+    """A switch in progress: the order offered at its first toggle and how far along it is."""
+
+    offer: tuple[int, ...] = ()
+    """The joints in the order this switch offers them (empty: no switch in progress)."""
+    position: int = -1
+    """Index into ``offer`` of the joint now attended."""
+
+
+def next_joint(state: SwitchState, attended: int, moved_since_toggle: bool, name: str,
+               predictions: np.ndarray | None, n: int) -> tuple[int, SwitchState]:
+    """The joint a toggle moves attention to, and the switch's new state.
+
+    A toggle after movement (or the first) starts a new switch: the offer is built
+    from ``attended`` (the joint just left). A toggle with no movement since the last
+    one continues the switch: the next joint of the same offer (cyclically).
+    """
+    if n < 1:
+        raise ValueError("no joints to switch between")
+    if state.offer and not moved_since_toggle and len(state.offer) == n:
+        pos = (state.position + 1) % n
+        return state.offer[pos], SwitchState(state.offer, pos)
+    if name == "adaptive" and predictions is not None:
+        offer = adaptive_offer(attended, predictions)
+    else:
+        offer = fixed_offer(attended, n)
+    return offer[0], SwitchState(offer, 0)

@@ -1,0 +1,93 @@
+"""The session's switching hook: which joint a toggle reaches, and what that learns.
+
+:class:`SwitchHook` is the small part of :class:`~app.session.session.Session` that
+knows about switching strategies (:mod:`app.control.switching`). With ``fixed`` it
+learns nothing and changes nothing (the controller's own cyclic toggle stands, so the
+paper's runs stay bit for bit what they were). With ``adaptive`` it owns a
+:class:`~app.learning.usage.UsagePredictor` advanced on the session's transitions and,
+on a toggle, replaces the controller's cyclic choice with the next joint of the
+adaptive offer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.control.switching import SwitchState, adaptive_offer, check_switching, fixed_offer, next_joint
+from app.learning.usage import DEFAULT_HORIZON_S, UsagePredictor
+
+__all__ = ["SwitchHook"]
+
+
+class SwitchHook:
+    """Switching strategy + usage predictions (see the module docstring)."""
+
+    def __init__(self, name: str, n_features: int, n_joints: int, *, alpha: float, lam: float, rate_hz: float,
+                 horizon_s: float = DEFAULT_HORIZON_S) -> None:
+        self.name = check_switching(name)
+        self.n_joints = int(n_joints)
+        self.switch = SwitchState()
+        self._moved = True
+        """Whether the user drove a joint since the last toggle (a new toggle starts a new switch)."""
+        self._driven_prev = -1
+        self.usage: UsagePredictor | None = None
+        if self.name == "adaptive":
+            self.usage = UsagePredictor(n_features, self.n_joints, alpha=alpha, lam=lam,
+                                        horizon_steps=max(1.0, horizon_s * rate_hz))
+
+    @property
+    def reorders(self) -> bool:
+        """False for ``fixed``: the controller's cyclic toggle is kept as it is."""
+        return self.name != "fixed"
+
+    @property
+    def predictions(self) -> np.ndarray | None:
+        return None if self.usage is None else self.usage.predictions
+
+    def learn(self, prev_active: np.ndarray | None, active: np.ndarray, learning: bool) -> None:
+        """Advance the usage predictions (the cumulant: the joint driven at the previous step)."""
+        if self.usage is not None:
+            self.usage.step(prev_active, active, self._driven_prev, learning)
+
+    def after_step(self, attended: int, user_moving: bool, toggled: bool) -> None:
+        """What the user did this step: which joint was driven (for the next cumulant)."""
+        self._driven_prev = attended if user_moving and not toggled else -1
+        if user_moving and not toggled:
+            self._moved = True
+
+    def on_toggle(self, left: int) -> int:
+        """The joint a toggle away from ``left`` reaches (call once per toggle)."""
+        joint, self.switch = next_joint(self.switch, left, self._moved, self.name, self.predictions, self.n_joints)
+        self._moved = False
+        return joint
+
+    def offer(self, attended: int) -> tuple[int, ...]:
+        """The order a toggle would offer now, from ``attended`` (for the dashboard)."""
+        if self.usage is None:
+            return fixed_offer(attended, self.n_joints)
+        return adaptive_offer(attended, self.usage.predictions)
+
+    def set_learner(self, alpha: float, lam: float) -> None:
+        if self.usage is not None:
+            self.usage.set_learner(alpha, lam)
+
+    def reset_traces(self) -> None:
+        if self.usage is not None:
+            self.usage.reset_traces()
+
+    # -- checkpoints: keys prefixed "switch_" in the session's checkpoint ---------------
+    def state_dict(self) -> dict[str, np.ndarray]:
+        if self.usage is None:
+            return {}
+        return {f"switch_{k}": v for k, v in self.usage.state_dict().items()}
+
+    def load_state_dict(self, data: dict[str, np.ndarray]) -> None:
+        """Restore the ``switch_*`` arrays of a checkpoint (none: nothing changes);
+        ValueError if they do not fit."""
+        sub = {k[len("switch_"):]: v for k, v in data.items() if k.startswith("switch_")}
+        if not sub or self.usage is None:
+            return
+        try:
+            self.usage.load_state_dict(sub)
+        except KeyError as e:
+            raise ValueError(f"missing {e.args[0]!r}") from None

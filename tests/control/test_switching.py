@@ -1,0 +1,66 @@
+"""Switching strategies: the fixed cyclic order, the adaptive offer, a switch walking its offer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.control.switching import SwitchState, adaptive_offer, check_switching, fixed_offer, next_joint
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+def test_fixed_offer_is_the_cyclic_order_ending_at_the_joint_left(n: int) -> None:
+    for left in range(n):
+        offer = fixed_offer(left, n)
+        assert offer == tuple((left + i) % n for i in range(1, n + 1))
+        assert offer[-1] == left and sorted(offer) == list(range(n))
+
+
+def test_adaptive_offer_ranks_by_prediction_and_puts_the_joint_left_last() -> None:
+    p = np.array([0.1, 0.5, 0.05, 0.3, 0.9])
+    # joint 4 just left: not offered first even though it has the highest prediction
+    assert adaptive_offer(4, p) == (1, 3, 0, 2, 4)
+    assert adaptive_offer(1, p) == (4, 3, 0, 2, 1)
+
+
+def test_adaptive_offer_ties_keep_the_cyclic_order() -> None:
+    assert adaptive_offer(2, np.zeros(4)) == fixed_offer(2, 4)
+    assert adaptive_offer(0, np.array([0.0, np.nan, 0.2])) == (2, 1, 0)
+
+
+def test_adaptive_offer_refuses_a_joint_outside_the_range() -> None:
+    with pytest.raises(ValueError, match="outside"):
+        adaptive_offer(3, np.zeros(3))
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+def test_fixed_next_joint_equals_the_controllers_cyclic_toggle(n: int) -> None:
+    state, att = SwitchState(), 0
+    for k in range(3 * n):
+        moved = k % 2 == 0  # some toggles continue a switch, some start a new one
+        new, state = next_joint(state, att, moved, "fixed", None, n)
+        assert new == (att + 1) % n
+        att = new
+
+
+def test_a_switch_walks_down_its_offer_and_wraps_to_the_joint_left() -> None:
+    p = np.array([0.2, 0.0, 0.9, 0.4])
+    state = SwitchState()
+    j, state = next_joint(state, 0, True, "adaptive", p, 4)
+    assert j == 2
+    # no movement since: the same offer continues, whatever the predictions do now
+    j, state = next_joint(state, j, False, "adaptive", np.array([0.0, 1.0, 0.0, 0.0]), 4)
+    assert j == 3
+    j, state = next_joint(state, j, False, "adaptive", p, 4)
+    assert j == 1
+    j, state = next_joint(state, j, False, "adaptive", p, 4)
+    assert j == 0  # back to the joint left: every joint is reachable
+    # after movement a new switch starts from the joint now attended
+    j, state = next_joint(state, 0, True, "adaptive", np.array([0.0, 1.0, 0.0, 0.0]), 4)
+    assert j == 1
+
+
+def test_bad_switching_names_are_refused_with_the_choices() -> None:
+    assert check_switching("adaptive") == "adaptive"
+    with pytest.raises(ValueError, match=r"unknown switching 'cyclic'; choose one of \['adaptive', 'fixed'\]"):
+        check_switching("cyclic")
