@@ -251,6 +251,10 @@ def _print_table(summary: dict) -> None:
         print(f"{name.upper():<8}{ph['circuits']:>9} | {f(tg['mean']):>11}{f(tg['std']):>7}"
               f"{'-' if tg['min'] is None else tg['min']:>5} | {f(tm['mean'], 1):>9}{f(tm['std'], 1):>7}"
               f"{f(tm['min'], 1):>9} | {f(ph['contacts']['mean']):>8}")
+    if "switching" in summary:  # the N-joint measures (app.experiment.runner.extended_summary)
+        for name, ph in summary["phases"].items():
+            print(f"{name.upper():<8} switching {summary['switching']}: {f(ph['switch_time_s']['mean'], 1)} s "
+                  f"switching per circuit, {ph['grasps']['total']} grasps")
     acc = summary.get("prediction_nrmse", {}).get("end_of_training")
     if acc:
         parts = ", ".join(f"{k} {v:.3f}" for k, v in acc.items() if k != "circuit")

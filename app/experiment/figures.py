@@ -51,6 +51,13 @@ def _draw_task(ax, result: ExperimentResult) -> None:
             ax.add_patch(mp.Circle((c[0], c[1]), task.tolerance_rad, color="red", alpha=0.5,
                                    label="waypoint (tolerance)" if i == 0 else None))
             ax.annotate(name, (c[0], c[1]), textcoords="offset points", xytext=(6, 6), color="red")
+    elif isinstance(task, MazeTask) and task.centerline.points.shape[1] > 2:
+        # A corridor in 3+ joints: its centreline projected on the first two joints.
+        p = task.centerline.points
+        ax.plot(p[:, 0], p[:, 1], color="0.3", lw=1.5, ls="--", label="corridor centreline (projection)")
+        for name, colour in (("start", "green"), ("turn", "gold")):
+            b = task.barriers[name]
+            ax.plot([b[0]], [b[1]], "s", color=colour, markersize=9, label=f"{name} barrier")
     elif isinstance(task, MazeTask):
         field = DistanceField(task.centerline, lo - 0.05, hi + 0.05, resolution=0.002)
         gx = field.lo[0] + field.res * np.arange(field.shape[0])

@@ -165,7 +165,7 @@ def read_recorded(folder: Path) -> RecordedSession:
                          f"or {MCAP_FILE})")
     if not len(cols.get("t_s", ())):
         raise ValueError(f"{source} holds no steps")
-    circuits = [CircuitResult(**{k: ev["data"][k] for k in CircuitResult.__dataclass_fields__})
+    circuits = [CircuitResult(**{k: ev["data"][k] for k in CircuitResult.__dataclass_fields__ if k in ev["data"]})
                 for ev in events
                 if ev.get("kind") == "task" and ev.get("detail") == "circuit_done"]
     timeline = _timeline(events)

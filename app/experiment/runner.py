@@ -32,7 +32,7 @@ from app.learning.settings import LearnerSettings
 from app.session.clock import SimClock
 from app.session.session import Session, SessionEvent, StepRecord
 from app.tasks import CircuitResult, Task, load_task
-from app.tasks.stats import phase_stats
+from app.tasks.stats import phase_stats, switching_stats
 
 __all__ = ["ExperimentConfig", "ExperimentResult", "Run", "build_run", "run_circuits", "run_experiment",
            "summarize", "PAPER_K", "ARM_PROFILES", "ArmProfile"]
@@ -229,13 +229,24 @@ def run_experiment(
     return finish_run(run, completed, time.perf_counter() - t_wall)
 
 
+def extended_summary(result: ExperimentResult) -> bool:
+    """Whether the summary carries the N-joint measures (switching time, grasps) and the
+    switching strategy: for tasks of more than two joints and for any switching but
+    ``fixed``. A paper-style run (two joints, the fixed toggle) keeps the paper's
+    summary byte for byte."""
+    return len(result.task.joints) > 2 or result.config.switching != "fixed"
+
+
 def summarize(result: ExperimentResult) -> dict[str, Any]:
     """The Table-I-style summary (the JSON document of ``summary.json``)."""
     phases: dict[str, Any] = {}
+    extended = extended_summary(result)
     for phase in ("tpc", "dpcc"):
         cs = [c for c in result.circuits if c.phase == phase]
         phases[phase] = phase_stats(cs)
-    return {
+        if extended:
+            phases[phase].update(switching_stats(cs))
+    out = {
         "task": result.task.name,
         "seed": result.config.seed,
         "steps": len(result.records),
@@ -250,10 +261,14 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
         "phases": phases,
         "circuits": [
             {"phase": c.phase, "index": c.index, "toggles": c.toggles, "time_s": round(c.time_s, 4),
-             "contacts": c.contacts}
+             "contacts": c.contacts,
+             **({"switch_time_s": round(c.switch_time_s, 4), "grasps": c.grasps} if extended else {})}
             for c in result.circuits
         ],
     }
+    if extended:
+        out["switching"] = result.config.switching
+    return out
 
 
 _phase_stats = phase_stats

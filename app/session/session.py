@@ -310,8 +310,10 @@ class Session:
                 self.state = replace(self.state, attended=switching.on_toggle(left))
             switching.after_step(self.state.attended, info.user_moving, info.toggled)
         if info.toggled:
-            task.on_toggle()
+            task.on_toggle(t)
             self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))
+        elif info.user_moving and task.switch_since_s is not None:
+            task.on_move(t)
         # The whole arm's command as plain floats: zero for the joints not controlled.
         v_all = [0.0] * len(q_list)
         ix = self._used_ix

@@ -68,7 +68,12 @@ def _waypoints(raw: dict[str, Any]) -> WaypointTask:
         order = tuple(str(j) for j in leg.get("order", joints))
         if set(order) - set(joints):
             raise ValueError(f"leg to {to}: order names unknown joints {sorted(set(order) - set(joints))}")
-        legs.append(Leg(to, order + tuple(j for j in joints if j not in order)))
+        if len(set(order)) != len(order):
+            raise ValueError(f"leg to {to}: order names a joint twice ({list(order)})")
+        grasp = str(leg.get("grasp", ""))
+        if grasp not in ("", "close", "open"):
+            raise ValueError(f"leg to {to}: grasp must be \"close\" or \"open\", got {grasp!r}")
+        legs.append(Leg(to, order + tuple(j for j in joints if j not in order), grasp))
     start = str(raw.get("start", next(iter(wps))))
     if start not in wps:
         raise ValueError(f"start waypoint {start!r} is not defined")
@@ -83,9 +88,13 @@ def _waypoints(raw: dict[str, Any]) -> WaypointTask:
 
 def _maze(raw: dict[str, Any]) -> MazeTask:
     c = _common(raw)
-    if len(c["joints"]) != 2:
-        raise ValueError("a maze is laid out in the joint space of exactly two joints")
-    line = Polyline(np.array(raw["centerline"], dtype=np.float64))
+    n = len(c["joints"])
+    if n < 2:
+        raise ValueError("a maze is laid out in the joint space of two or more joints")
+    pts = np.array(raw["centerline"], dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != n:
+        raise ValueError(f"centerline points need {n} coordinates (one per joint), got {pts.shape[1:]}")
+    line = Polyline(pts)
     hw = float(raw["half_width_rad"])
     tol = float(raw.get("barrier_tolerance_rad", 0.02))
     if not (hw > 0 and tol > 0):

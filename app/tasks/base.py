@@ -27,6 +27,11 @@ class CircuitResult:
     contacts: int
     t_start_s: float
     t_end_s: float
+    switch_time_s: float = 0.0
+    """Time spent switching joints: from the first toggle of each switch to the first
+    movement of the joint it reached (summed over the circuit's switches)."""
+    grasps: int = 0
+    """Objects picked up and put down (tasks with grasp legs; 0 for the others)."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -60,6 +65,10 @@ class Task(ABC):
     circuit_toggles: int = 0
     circuit_contacts: int = 0
     phase: str = "tpc"
+    circuit_switch_s: float = 0.0
+    circuit_grasps: int = 0
+    switch_since_s: float | None = None
+    """When the switch in progress began (its first toggle); None: no switch in progress."""
 
     kind = "task"
 
@@ -68,11 +77,26 @@ class Task(ABC):
         self.in_circuit = False
         self.circuit_toggles = 0
         self.circuit_contacts = 0
+        self.circuit_switch_s = 0.0
+        self.circuit_grasps = 0
+        self.switch_since_s = None
         self._reset_progress()
 
-    def on_toggle(self) -> None:
+    def on_toggle(self, t_s: float | None = None) -> None:
+        """A toggle; at ``t_s`` (when given) it may start a switch (see :meth:`on_move`)."""
         if self.in_circuit:
             self.circuit_toggles += 1
+        if t_s is not None and self.switch_since_s is None:
+            self.switch_since_s = t_s
+
+    def on_move(self, t_s: float) -> None:
+        """The user drives a joint at ``t_s``: a switch in progress ends here. Its time
+        counts to the circuit in progress (from the circuit's start at the earliest)."""
+        since = self.switch_since_s
+        if since is not None:
+            self.switch_since_s = None
+            if self.in_circuit:
+                self.circuit_switch_s += t_s - max(since, self.circuit_start_s)
 
     def update(self, t_s: float, angles_rad: np.ndarray) -> list[TaskEvent]:
         """Advance the task with the angles of its joints at time ``t_s``."""
@@ -84,13 +108,16 @@ class Task(ABC):
         self.circuit_start_s = t_s
         self.circuit_toggles = 0
         self.circuit_contacts = 0
+        self.circuit_switch_s = 0.0
+        self.circuit_grasps = 0
         return TaskEvent("circuit_start", t_s, str(len(self.circuits)))
 
     def _finish_circuit(self, t_s: float) -> TaskEvent:
         r = CircuitResult(
             index=len(self.circuits), phase=self.phase, toggles=self.circuit_toggles,
             time_s=t_s - self.circuit_start_s, contacts=self.circuit_contacts,
-            t_start_s=self.circuit_start_s, t_end_s=t_s,
+            t_start_s=self.circuit_start_s, t_end_s=t_s, switch_time_s=self.circuit_switch_s,
+            grasps=self.circuit_grasps,
         )
         self.circuits.append(r)
         self.in_circuit = False

@@ -7,7 +7,9 @@ a half-width, so "inside the maze" is "within ``half_width_rad`` of the
 centreline". This keeps the task independent of the rod length and the arm's
 mounting, and its diagonal section is exactly what TPC cannot do without
 toggling. (The dashboard draws the corridor in 3-D through the arm's forward
-kinematics.)
+kinematics.) The same task runs in the joint space of three or more joints (a
+corridor polyline in 3-D joint space: ``corridor3``); distances are then Euclidean
+over all the task's joints.
 
 A green barrier at the start of the centreline and a yellow one at its end each
 expose a contact zone of ``barrier_tolerance_rad`` around the centreline's end
@@ -53,6 +55,8 @@ class MazeTask(Task):
     def __post_init__(self) -> None:
         p = self.centerline.points
         self._barrier_xy = {"start": (float(p[0, 0]), float(p[0, 1])), "turn": (float(p[-1, 0]), float(p[-1, 1]))}
+        self._planar = p.shape[1] == 2
+        """Two joints: the per-step geometry on plain floats (the paper's maze)."""
 
     def _reset_progress(self) -> None:
         self.target = "start"
@@ -71,12 +75,17 @@ class MazeTask(Task):
 
     def wall_distance(self, angles_rad: np.ndarray) -> float:
         """Distance from the centreline (> half_width: touching a wall)."""
-        return self.centerline.project_point(float(angles_rad[0]), float(angles_rad[1]))[0]
+        if self._planar:
+            return self.centerline.project_point(float(angles_rad[0]), float(angles_rad[1]))[0]
+        return float(self.centerline.project(angles_rad)[0][0])
 
     def _update(self, t_s: float, angles_rad: np.ndarray) -> list[TaskEvent]:
         events: list[TaskEvent] = []
-        x, y = angles_rad.tolist()[:2]
-        dist = self.centerline.project_point(x, y)[0]
+        if self._planar:
+            x, y = angles_rad.tolist()[:2]
+            dist = self.centerline.project_point(x, y)[0]
+        else:
+            dist = float(self.centerline.project(angles_rad)[0][0])
         if not self.touching and dist > self.half_width_rad:
             self.touching = True
             self.total_contacts += 1
@@ -86,8 +95,11 @@ class MazeTask(Task):
         elif self.touching and dist < self.half_width_rad - _HYSTERESIS_RAD:
             self.touching = False
 
-        tx, ty = self._barrier_xy[self.target]
-        in_zone = math.hypot(x - tx, y - ty) <= self.barrier_tolerance_rad
+        if self._planar:
+            tx, ty = self._barrier_xy[self.target]
+            in_zone = math.hypot(x - tx, y - ty) <= self.barrier_tolerance_rad
+        else:
+            in_zone = float(np.hypot.reduce(angles_rad - self.target_rad)) <= self.barrier_tolerance_rad
         if in_zone:
             if self.zone_since_s is None:
                 self.zone_since_s = t_s

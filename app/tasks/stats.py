@@ -14,7 +14,7 @@ import numpy as np
 
 from app.tasks.base import CircuitResult
 
-__all__ = ["phase_stats", "phase_summary", "PHASES"]
+__all__ = ["phase_stats", "phase_summary", "switching_stats", "PHASES"]
 
 PHASES: tuple[str, ...] = ("tpc", "dpcc")
 """The protocol's phases in order: TPC training, then DPCC."""
@@ -45,3 +45,19 @@ def phase_stats(cs: Sequence[CircuitResult]) -> dict[str, Any]:
 def phase_summary(circuits: Sequence[CircuitResult]) -> dict[str, Any]:
     """:func:`phase_stats` for each phase (``{"tpc": ..., "dpcc": ...}``)."""
     return {phase: phase_stats([c for c in circuits if c.phase == phase]) for phase in PHASES}
+
+
+def switching_stats(cs: Sequence[CircuitResult]) -> dict[str, Any]:
+    """The measures of the N-joint tasks for one phase: time spent switching per circuit
+    (mean, sample std, min; from the first toggle of each switch to the first movement
+    of the joint reached) and grasps completed (mean per circuit and total). None (and
+    total 0) when there are no circuits."""
+    if not cs:
+        return {"switch_time_s": {"mean": None, "std": None, "min": None}, "grasps": {"mean": None, "total": 0}}
+    sw = np.array([c.switch_time_s for c in cs], dtype=np.float64)
+    gr = np.array([c.grasps for c in cs], dtype=np.float64)
+    return {
+        "switch_time_s": {"mean": float(sw.mean()), "std": float(sw.std(ddof=1)) if sw.size > 1 else 0.0,
+                          "min": float(sw.min())},
+        "grasps": {"mean": float(gr.mean()), "total": int(gr.sum())},
+    }

@@ -28,6 +28,9 @@ class Leg:
     """Name of the waypoint this leg ends at."""
     order: tuple[str, ...]
     """Joints in the order the user is instructed to move them."""
+    grasp: str = ""
+    """``"close"``: holding this leg's waypoint grips the object (the hand's target is a
+    grip angle); ``"open"``: it releases it. A release after a grip is one grasp completed."""
 
 
 @dataclass
@@ -39,12 +42,27 @@ class WaypointTask(Task):
     leg_index: int = -1
     """-1: approaching the start; i >= 0: heading for ``legs[i].to``."""
     zone_since_s: float | None = None
+    carrying: bool = False
+    """An object is gripped (a ``close`` leg held, its ``open`` leg not yet)."""
 
     kind = "waypoints"
 
     def _reset_progress(self) -> None:
         self.leg_index = -1
         self.zone_since_s = None
+        self.carrying = False
+
+    def _grasp_done(self) -> None:
+        """The hold at the end of the current leg completed: grip or release."""
+        if self.leg_index < 0:
+            return
+        g = self.legs[self.leg_index].grasp
+        if g == "close":
+            self.carrying = True
+        elif g == "open" and self.carrying:
+            self.carrying = False
+            if self.in_circuit:
+                self.circuit_grasps += 1
 
     @property
     def target_name(self) -> str:
@@ -71,6 +89,7 @@ class WaypointTask(Task):
             elif t_s - self.zone_since_s >= self.hold_s - 1e-9:
                 events.append(TaskEvent("held", t_s, self.target_name))
                 self.zone_since_s = None
+                self._grasp_done()
                 if self.leg_index < 0:
                     events.append(self._start_circuit(t_s))
                     self.leg_index = 0
@@ -93,6 +112,7 @@ class WaypointTask(Task):
             "kind": self.kind, "target": self.target_name, "leg": self.leg_index,
             "in_circuit": self.in_circuit, "circuit": len(self.circuits),
             "holding": self.zone_since_s is not None, "toggles": self.circuit_toggles,
+            "carrying": self.carrying, "grasps": self.circuit_grasps,
         }
 
     def layout(self) -> dict[str, Any]:
@@ -100,6 +120,7 @@ class WaypointTask(Task):
             "kind": self.kind, "name": self.name, "joints": list(self.joints),
             "joint_range": {j: [float(a), float(b)] for j, a, b in zip(self.joints, self.lo_rad, self.hi_rad, strict=True)},
             "waypoints": {k: v.tolist() for k, v in self.waypoints.items()},
-            "legs": [{"to": leg.to, "order": list(leg.order)} for leg in self.legs],
+            "legs": [{"to": leg.to, "order": list(leg.order), **({"grasp": leg.grasp} if leg.grasp else {})}
+                     for leg in self.legs],
             "start": self.start, "tolerance_rad": self.tolerance_rad, "hold_s": self.hold_s,
         }

@@ -109,7 +109,7 @@ INVALID = [
     (_edit(MAZE, lambda r: r.update({"centerline": [[0.0, 0.1], [2.0, 0.1]]})), "outside joint_range"),
     (_edit(MAZE, lambda r: r.update({"centerline": [[0.0, 0.1]]})), "two points"),
     (_edit(MAZE, lambda r: r.update({"half_width_rad": 0.0})), "half_width_rad"),
-    (_edit(MAZE, lambda r: r.update({"joints": ["shoulder"]})), "exactly two joints"),
+    (_edit(MAZE, lambda r: r.update({"joints": ["shoulder"]})), "two or more joints"),
 ]
 
 

@@ -43,6 +43,7 @@ import numpy as np
 
 from app.control.controller import UserInput
 from app.inputs.user.motor import ForwardModel, MotorNoise, intended_signal
+from app.inputs.user.planner_nd import CorridorPlanner
 from app.inputs.user.planners import MazePlanner, Plan, WaypointPlanner
 from app.inputs.user.profile import UserModelConfig
 from app.inputs.user.view import MazeView, TaskView, view_of
@@ -68,9 +69,11 @@ class SimulatedUser:
         self._obs: deque[tuple[float, np.ndarray]] = deque()
         self.forward = ForwardModel(c.speed_rad_s, c.forward_model_gain, self.dt_s)
         self.noise = MotorNoise(c, self.dt_s)
-        self.planner: MazePlanner | WaypointPlanner
+        self.planner: MazePlanner | CorridorPlanner | WaypointPlanner
         if isinstance(self.view, MazeView):
-            self.planner = MazePlanner(self.view, c)
+            # Two joints: the paper's maze planner; more: the same rules in N-D (planner_nd).
+            self.planner = (MazePlanner(self.view, c) if len(self.view.joints) == 2
+                            else CorridorPlanner(self.view, c))
             self._margin_max = 0.5 * self.view.half_width_rad
         else:
             self.planner = WaypointPlanner(self.view, c)
