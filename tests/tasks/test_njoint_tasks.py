@@ -47,10 +47,12 @@ def circuit(task: WaypointTask, skip: str | None = None) -> list[np.ndarray]:
 
 def test_pick_and_place_is_four_joints_with_the_hand(pnp: WaypointTask) -> None:
     assert pnp.joints == ("shoulder", "elbow", "wrist_flexion", "hand")
-    assert [leg.grasp for leg in pnp.legs] == ["", "close", "", "open", ""]
-    # the grip is the object's pose with the hand closed
-    assert np.array_equal(pnp.waypoints["grip"][:3], pnp.waypoints["object"][:3])
-    assert pnp.waypoints["grip"][3] > pnp.waypoints["object"][3] + 0.5
+    assert [leg.grasp for leg in pnp.legs] == ["", "", "close", "", "", "", "open", "", ""]
+    # the grip is the object's pose with the hand closed; it stays closed until the release
+    wp = pnp.waypoints
+    assert np.array_equal(wp["grip"][:3], wp["object"][:3])
+    assert wp["grip"][3] > wp["object"][3] + 0.5
+    assert all(wp[name][3] == wp["grip"][3] for name in ("lifted", "carried", "placed"))
 
 
 def test_a_scripted_pick_and_place_circuit_completes_one_grasp(pnp: WaypointTask) -> None:
@@ -65,10 +67,11 @@ def test_no_grasp_without_holding_the_grip(pnp: WaypointTask) -> None:
     # Releasing at the place without having held the grip is no grasp: hold the grip too
     # briefly (the leg never completes), so the circuit never gets past it.
     wp = pnp.waypoints
-    path = hold(wp["home"], 3.5) + move(wp["home"], wp["object"], 1.0) + hold(wp["object"], 3.5)
+    path = hold(wp["home"], 3.5) + move(wp["home"], wp["above"], 1.0) + hold(wp["above"], 3.5)
+    path += move(wp["above"], wp["object"], 1.0) + hold(wp["object"], 3.5)
     path += move(wp["object"], wp["grip"], 1.0) + hold(wp["grip"], 1.0)  # let go before the hold time
-    path += move(wp["grip"], wp["place"], 1.0) + hold(wp["place"], 3.5) + move(wp["place"], wp["release"], 1.0)
-    path += hold(wp["release"], 3.5)
+    for a, b in (("grip", "lifted"), ("lifted", "carried"), ("carried", "placed"), ("placed", "release")):
+        path += move(wp[a], wp[b], 1.0) + hold(wp[b], 3.5)
     run(pnp, path)
     assert not pnp.carrying and pnp.circuit_grasps == 0 and pnp.target_name == "grip"
 
@@ -77,7 +80,8 @@ def test_the_hand_target_needs_the_grip_angle(pnp: WaypointTask) -> None:
     wp = pnp.waypoints
     half_closed = wp["grip"].copy()
     half_closed[3] = 0.5 * (wp["object"][3] + wp["grip"][3])
-    path = hold(wp["home"], 3.5) + move(wp["home"], wp["object"], 1.0) + hold(wp["object"], 3.5)
+    path = hold(wp["home"], 3.5) + move(wp["home"], wp["above"], 1.0) + hold(wp["above"], 3.5)
+    path += move(wp["above"], wp["object"], 1.0) + hold(wp["object"], 3.5)
     path += move(wp["object"], half_closed, 1.0) + hold(half_closed, 4.0)
     run(pnp, path)
     assert pnp.target_name == "grip" and not pnp.carrying
