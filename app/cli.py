@@ -80,6 +80,7 @@ def _compare_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--assist-param", action="append", default=[], metavar="ASSIST:NAME=VALUE",
                    help="a parameter of one of the compared assistances (repeatable)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--switching", default="fixed", metavar="NAME", help=f"which joint a toggle reaches: {sorted(SWITCHINGS)}")
 
 
 def _parse_seeds(text: str) -> tuple[int, ...]:
@@ -112,7 +113,7 @@ def _run_compare(args: argparse.Namespace) -> int:
             params.setdefault(name.strip(), {}).update(parse_assignments([rest]))
         cfg = CompareConfig(task=args.task, assists=assists, assist_params=params, seeds=_parse_seeds(args.seeds),
                             train_circuits=args.train_circuits, assisted_circuits=args.assisted_circuits,
-                            workers=args.workers)
+                            workers=args.workers, switching=args.switching)
     except ValueError as e:
         return _refuse(str(e))
     problem = check_output_dir(args.out)  # before the training, not after it

@@ -33,6 +33,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from app.control.assist import select_assist
+from app.control.switching import check_switching
 from app.experiment.runner import ExperimentConfig, Run, build_run, run_circuits
 from app.learning.gvf import TrueOnlineTD
 from app.tasks import MazeTask, Task, WaypointTask, load_task
@@ -61,8 +62,11 @@ class CompareConfig:
     assisted_circuits: int | None = None
     """None: the paper's (maze 53, waypoints 50)."""
     workers: int = 2
+    switching: str = "fixed"
+    """Which joint a toggle reaches, in every arm of the comparison (app.control.switching)."""
 
     def __post_init__(self) -> None:
+        check_switching(self.switching)
         if not self.assists:
             raise ValueError("name at least one assistance")
         if len(set(self.assists)) != len(self.assists):
@@ -143,6 +147,8 @@ def _learners(run: Run) -> list[TrueOnlineTD]:
     out = [s.td]
     if s.assist.learner is not None:
         out += [s.assist.learner.bank.td, s.assist.learner.variance.td]
+    if s.switching.usage is not None:
+        out.append(s.switching.usage.td)
     return out
 
 
@@ -167,13 +173,14 @@ def branch_run(run: Run) -> Run:
 
 
 def compare_seed(task: str, seed: int, assists: list[tuple[str, dict[str, float]]],
-                 n_train: int, n_assist: int, labels: list[str] | None = None) -> dict[str, Any]:
+                 n_train: int, n_assist: int, labels: list[str] | None = None,
+                 switching: str = "fixed") -> dict[str, Any]:
     """Train once for ``seed``, then run every assistance from a copy of that state.
 
     Results are keyed by ``labels`` (default: the assistance names), so that one
     strategy can be compared with itself under several parameters.
     """
-    cfg = ExperimentConfig(task=task, train_circuits=n_train, dpcc_circuits=n_assist, seed=seed)
+    cfg = ExperimentConfig(task=task, train_circuits=n_train, dpcc_circuits=n_assist, seed=seed, switching=switching)
     run = build_run(cfg, learn_assist=True)
     ok = run_circuits(run, n_train)
     out: dict[str, Any] = {"seed": seed, "completed": {"tpc": ok}, "tpc": circuit_measures(run, "tpc"),
@@ -204,7 +211,7 @@ def compare(cfg: CompareConfig) -> dict[str, Any]:
     """Run the comparison; the JSON-ready document (see :func:`write_compare`)."""
     n_train, n_assist = cfg.protocol()
     assists = [(a, dict(cfg.assist_params.get(a, {}))) for a in cfg.assists]
-    args = [(cfg.task, s, assists, n_train, n_assist) for s in cfg.seeds]
+    args = [(cfg.task, s, assists, n_train, n_assist, None, cfg.switching) for s in cfg.seeds]
     if cfg.workers == 1 or len(cfg.seeds) == 1:
         per_seed = [compare_seed(*a) for a in args]
     else:
@@ -219,6 +226,7 @@ def compare(cfg: CompareConfig) -> dict[str, Any]:
         rows[a] = row
     return {
         "task": load_task(cfg.task).name,
+        **({"switching": cfg.switching} if cfg.switching != "fixed" else {}),
         "seeds": list(cfg.seeds),
         "protocol": {"train_circuits": n_train, "assisted_circuits": n_assist},
         "assists": {a: select_assist(a, p).to_dict() for a, p in assists},

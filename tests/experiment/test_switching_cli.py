@@ -1,0 +1,64 @@
+"""--switching on experiment and compare; the N-joint measures in the summary."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+from app.experiment.compare import CompareConfig
+from app.experiment.runner import ExperimentConfig
+
+
+@pytest.mark.parametrize("command", [
+    ["experiment", "--task", "pick_and_place", "--switching", "smart"],
+    ["compare", "--task", "pick_and_place", "--switching", "smart"],
+])
+def test_a_bad_switching_name_is_one_clear_message_and_exit_2(command: list[str], tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([*command, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: unknown switching 'smart'; choose one of ['adaptive', 'fixed']"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_configs_refuse_a_bad_switching_name() -> None:
+    with pytest.raises(ValueError, match="unknown switching 'cyclic'"):
+        ExperimentConfig(task="pick_and_place", switching="cyclic")
+    with pytest.raises(ValueError, match="unknown switching 'cyclic'"):
+        CompareConfig(task="pick_and_place", switching="cyclic")
+
+
+def test_a_hand_task_summary_has_switching_time_and_grasps(tmp_path: Path) -> None:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["experiment", "--task", "pick_and_place", "--train-circuits", "1", "--dpcc-circuits", "1",
+                     "--switching", "adaptive", "--assist", "none", "--seed", "2", "--no-figures",
+                     "--out", str(tmp_path), "--json"])
+    assert code == 0
+    doc = json.loads(buf.getvalue())
+    assert doc["switching"] == "adaptive"
+    for ph in ("tpc", "dpcc"):
+        p = doc["phases"][ph]
+        assert p["circuits"] == 1
+        # one object picked up and put down per circuit; switching takes time but less than the circuit
+        assert p["grasps"] == {"mean": 1.0, "total": 1}
+        assert 0.0 < p["switch_time_s"]["mean"] < p["time_s"]["mean"]
+    assert all(c["grasps"] == 1 and c["switch_time_s"] > 0.0 for c in doc["circuits"])
+    # the same schema: the paper's keys are all there
+    assert {"toggles", "time_s", "contacts", "circuits"} <= set(doc["phases"]["tpc"])
+
+
+def test_a_paper_run_has_no_extra_keys(tmp_path: Path) -> None:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["experiment", "--task", "waypoints", "--train-circuits", "1", "--dpcc-circuits", "1",
+                     "--no-figures", "--out", str(tmp_path), "--json"]) == 0
+    doc = json.loads(buf.getvalue())
+    assert "switching" not in doc
+    assert set(doc["phases"]["tpc"]) == {"circuits", "toggles", "time_s", "contacts"}
+    assert set(doc["circuits"][0]) == {"phase", "index", "toggles", "time_s", "contacts"}
