@@ -24,8 +24,11 @@ from app.learning.gvf import TrueOnlineTD, gamma_for_horizon
 
 __all__ = ["UsagePredictor", "DEFAULT_HORIZON_S"]
 
-DEFAULT_HORIZON_S = 3.0
-"""Horizon of the usage predictions: a few seconds, the span of one or two switches."""
+DEFAULT_HORIZON_S = 1.5
+"""Horizon of the usage predictions (45 steps at 30 Hz): about one joint's move plus the
+switch before it. Longer horizons let the joint after next outweigh the next one: in a
+pilot (seed 1, 10 + 10 circuits, ``--assist none``) toggles per assisted circuit were
+corridor3 48.5 / 51.1 / 53.9 at 1 / 1.5 / 3 s and pick_and_place 12.2 / 14.2 at 1.5 / 3 s."""
 
 
 class UsagePredictor:

@@ -52,9 +52,38 @@ def corridor_walls(centerline: np.ndarray, half_width: float, *, arc_step_rad: f
     barriers are.
     """
     p = np.asarray(centerline, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2:
-        raise ValueError("centerline must be an (n >= 2, 2) array")
+    if p.ndim != 2 or p.shape[1] < 2 or len(p) < 2:
+        raise ValueError("centerline must be an (n >= 2, d >= 2) array")
+    if p.shape[1] > 2:
+        return _projected_walls(p, half_width, arc_step_rad)
     return (_offset_curve(p, half_width, +1.0, arc_step_rad), _offset_curve(p, half_width, -1.0, arc_step_rad))
+
+
+def _projected_walls(p: np.ndarray, half_width: float, arc_step_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """A corridor in 3+ joints drawn as its walls in the plane of the first two joints (the
+    joint-space view's axes), each wall point taking the other joints' angles of the
+    centreline at the same arc length of the projection (so forward kinematics puts the
+    walls beside the tube). A stretch moving only the other joints projects to a point."""
+    xy = p[:, :2]
+    keep = np.concatenate(([True], np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-9))
+    q, xy = p[keep], xy[keep]
+    if len(q) < 2:  # the corridor moves only joints beyond the first two: nothing to offset
+        q = np.vstack([p[0], p[-1]])
+        xy = q[:, :2] + np.array([[0.0, 0.0], [1e-6, 0.0]])
+    cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))))
+    walls = []
+    for side in (+1.0, -1.0):
+        w = _offset_curve(xy, half_width, side, arc_step_rad)
+        # arc length of each wall point's nearest point on the projected centreline
+        a, d = xy[:-1], np.diff(xy, axis=0)
+        rel = w[:, None, :] - a[None]
+        t = np.clip((rel * d[None]).sum(axis=2) / (d * d).sum(axis=1)[None], 0.0, 1.0)
+        dist = np.linalg.norm(rel - t[..., None] * d[None], axis=2)
+        k = dist.argmin(axis=1)
+        s = cum[k] + t[np.arange(len(w)), k] * np.diff(cum)[k]
+        extra = np.stack([np.interp(s, cum, q[:, c]) for c in range(2, p.shape[1])], axis=1)
+        walls.append(np.hstack([w, extra]))
+    return walls[0], walls[1]
 
 
 def resample_polyline(points: np.ndarray, step: float) -> np.ndarray:
@@ -74,8 +103,12 @@ def resample_polyline(points: np.ndarray, step: float) -> np.ndarray:
 
 def within_tolerance(angles_rad: np.ndarray, centres_rad: np.ndarray, tolerance_rad: float) -> np.ndarray:
     """For each centre (row of ``centres_rad``), whether ``angles_rad`` lies within the tolerance
-    (Euclidean distance in joint space, as :meth:`WaypointTask.in_zone`)."""
-    d = np.asarray(centres_rad, dtype=np.float64) - np.asarray(angles_rad, dtype=np.float64)
+    (Euclidean distance in joint space, as :meth:`WaypointTask.in_zone`), over the joints both
+    have (a view of the first two joints of a task of more)."""
+    c = np.asarray(centres_rad, dtype=np.float64)
+    q = np.asarray(angles_rad, dtype=np.float64)
+    m = min(c.shape[1], q.shape[0])
+    d = c[:, :m] - q[:m]
     return np.hypot.reduce(d, axis=1) <= tolerance_rad
 
 
