@@ -1,0 +1,83 @@
+"""Adaptive switching learns a usage pattern against the cyclic order within a few circuits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.arms.config import load_arm_config
+from app.arms.sim import SimulatedArm
+from app.control.controller import UserInput
+from app.control.settings import ControlSettings
+from app.session.clock import SimClock
+from app.session.session import Session
+from app.tasks import WaypointTask, task_from_dict
+
+CFG = load_arm_config("bento_arm")
+DT = 1 / 30
+
+# One joint per leg, in the order shoulder -> wrist -> elbow -> shoulder -> ...: every switch
+# goes against the cyclic order (shoulder, elbow, wrist), which costs two toggles each.
+LAYOUT = {
+    "type": "waypoints", "name": "against_the_cycle", "joints": ["shoulder", "elbow", "wrist_flexion"],
+    "joint_range": {"shoulder": [-0.1, 0.4], "elbow": [-0.1, 0.4], "wrist_flexion": [-0.1, 0.4]},
+    "waypoints": {"a": [0.0, 0.0, 0.0], "b": [0.25, 0.0, 0.0], "c": [0.25, 0.0, 0.25], "d": [0.25, 0.25, 0.25],
+                  "e": [0.0, 0.25, 0.25], "f": [0.0, 0.25, 0.0], "g": [0.0, 0.0, 0.0]},
+    "start": "a",
+    "circuit": [{"to": "b"}, {"to": "c"}, {"to": "d"}, {"to": "e"}, {"to": "f"}, {"to": "a"}],
+    "tolerance_rad": 0.02, "hold_s": 0.5,
+}
+
+
+class ScriptedUser:
+    """Wants the one joint that is off target; toggles (hearing the joint after each) until
+    it attends it, then drives it there. Knows nothing of the switching strategy."""
+
+    def __init__(self, task: WaypointTask) -> None:
+        self.task = task
+        self.pause = 0
+
+    def act(self, angles: np.ndarray, attended: int) -> UserInput:
+        if self.pause:
+            self.pause -= 1
+            return UserInput(0.0, False)
+        err = self.task.target_rad - angles
+        off = np.flatnonzero(np.abs(err) > 0.005)
+        if off.size == 0:
+            return UserInput(0.0, False)
+        want = int(off[np.argmax(np.abs(err[off]))])
+        if want != attended:
+            self.pause = 6  # hear the joint's name
+            return UserInput(0.0, True)
+        return UserInput(float(np.clip(err[want] / 0.05, -1.0, 1.0)), False)
+
+
+def run(switching: str, circuits: int) -> list[int]:
+    task = task_from_dict(LAYOUT)
+    assert isinstance(task, WaypointTask)
+    clock = SimClock()
+    q0 = np.zeros(CFG.n_joints)
+    arm = SimulatedArm(CFG, clock=clock, initial_rad=q0)
+    arm.connect()
+    session = Session(arm, task, clock, control=ControlSettings(mode="tpc"), switching=switching)
+    user = ScriptedUser(task)
+    for _ in range(circuits * 1500):
+        session.step(user.act(session.angles, session.state.attended))
+        clock.advance(DT)
+        if len(task.circuits) >= circuits:
+            break
+    assert len(task.circuits) == circuits
+    return [c.toggles for c in task.circuits]
+
+
+def test_fixed_pays_two_toggles_per_switch_against_the_cycle() -> None:
+    # six switches a circuit (five in the first: it starts on the shoulder, already attended)
+    assert run("fixed", 3) == [10, 12, 12]
+
+
+@pytest.mark.parametrize("circuits", [6])
+def test_adaptive_learns_the_pattern_within_a_few_circuits(circuits: int) -> None:
+    toggles = run("adaptive", circuits)
+    # untrained it is the cyclic order; within the first circuits one toggle per switch
+    assert toggles[0] > 6
+    assert toggles[2:] == [6] * (circuits - 2)
