@@ -81,3 +81,36 @@ def test_adaptive_learns_the_pattern_within_a_few_circuits(circuits: int) -> Non
     # untrained it is the cyclic order; within the first circuits one toggle per switch
     assert toggles[0] > 6
     assert toggles[2:] == [6] * (circuits - 2)
+
+
+def _adaptive_session() -> tuple[Session, SimClock]:
+    task = task_from_dict(LAYOUT)
+    clock = SimClock()
+    arm = SimulatedArm(CFG, clock=clock, initial_rad=np.zeros(CFG.n_joints))
+    arm.connect()
+    return Session(arm, task, clock, control=ControlSettings(mode="tpc"), switching="adaptive"), clock
+
+
+def test_the_usage_predictions_go_into_checkpoints_and_come_back(tmp_path) -> None:
+    from app.session.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+
+    a, clock = _adaptive_session()
+    user = ScriptedUser(a.task)  # type: ignore[arg-type]
+    for _ in range(900):
+        a.step(user.act(a.angles, a.state.attended))
+        clock.advance(DT)
+    assert a.switching.usage is not None and np.abs(a.switching.usage.td.w).max() > 0
+    save_checkpoint(a, tmp_path / "c.npz")
+    b, _ = _adaptive_session()
+    load_checkpoint(b, tmp_path / "c.npz")
+    assert b.switching.usage is not None
+    np.testing.assert_array_equal(b.switching.usage.td.w, a.switching.usage.td.w)
+    # weights that are not finite are refused, nothing changes
+    with np.load(tmp_path / "c.npz") as z:
+        data = {k: z[k] for k in z.files}
+    data["switch_w"] = np.full_like(data["switch_w"], np.nan)
+    np.savez(tmp_path / "bad.npz", **data)
+    c, _ = _adaptive_session()
+    with pytest.raises(CheckpointError, match="switching predictions do not fit"):
+        load_checkpoint(c, tmp_path / "bad.npz")
+    assert c.switching.usage is not None and not np.abs(c.switching.usage.td.w).any()
