@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from app.experiment.runner import ExperimentConfig
 
 from app.core.paths import check_output_dir, check_output_file
-from app.control.switching import SWITCHINGS
+from app.control.switching_names import SWITCHINGS
 
 __all__ = ["main"]
 

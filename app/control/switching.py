@@ -27,21 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.control.switching_names import SWITCHINGS, check_switching
+
 __all__ = ["SWITCHINGS", "SwitchState", "adaptive_offer", "check_switching", "fixed_offer", "next_joint"]
-
-SWITCHINGS: dict[str, str] = {
-    "fixed": "the task's joints in their cyclic order (the paper's toggle)",
-    "adaptive": "joints offered in the order of a learned prediction of their upcoming use, the one just left last",
-}
-"""The strategies by name, with one line each (for the CLI help and error messages)."""
-
-
-def check_switching(name: str) -> str:
-    """``name`` if it is a switching strategy; ValueError with the choices otherwise."""
-    if name not in SWITCHINGS:
-        raise ValueError(f"unknown switching {name!r}; choose one of {sorted(SWITCHINGS)}")
-    return name
-
 
 def fixed_offer(left: int, n: int) -> tuple[int, ...]:
     """The cyclic order after joint ``left``: ``left + 1, left + 2, ..., left`` (mod ``n``)."""

@@ -150,7 +150,7 @@ class ControlLoop:
         """Install ``session`` (default: a new one on the current backend) with a fresh
         simulated user, history and recording."""
         self.session = session if session is not None else Session(
-            self.backend, task, self.clock, control=control, learner=learner)
+            self.backend, task, self.clock, control=control, learner=learner, switching=self.config.switching)
         self.user = SimulatedUser(task, control.rate_hz, UserModelConfig(seed=self.config.seed + self._session_count))
         self._session_count += 1
         self.publisher.new_session(control.rate_hz, len(task.joints))
@@ -427,8 +427,10 @@ class ControlLoop:
         task = load_task(name)
         self._place_sim_arm(task)
         s = self.session
-        self._build_session(task, s.control.replace(mode=self._start_mode(), k=self._default_k(task)),
-                            s.learner_settings)
+        learner = s.learner_settings
+        if len(learner.gamma) != len(task.joints):  # another number of joints: one gamma for all
+            learner = learner.replace(gamma=learner.gamma[:1])
+        self._build_session(task, s.control.replace(mode=self._start_mode(), k=self._default_k(task)), learner)
         self.auto_dpcc_after = self.config.auto_dpcc_after
 
     def set_backend(self, backend: str, arm: str | None = None, options: dict[str, Any] | None = None) -> None:

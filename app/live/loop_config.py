@@ -31,6 +31,8 @@ class LoopConfig:
     checkpoint_path: Path | None = None
     checkpoint_every_s: float = 60.0
     seed: int = 0
+    switching: str = "fixed"
+    """Which joint a toggle reaches (``app.control.switching``): ``fixed`` or ``adaptive``."""
     history_s: float = 60.0
     """How much per-step history the dashboard can read."""
     overrun_hold_ticks: int = 5

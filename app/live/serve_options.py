@@ -14,6 +14,8 @@ import socket
 from pathlib import Path
 from typing import Any
 
+from app.control.switching_names import SWITCHINGS
+
 __all__ = ["add_serve_arguments", "backend_options", "checkpoint_path", "loop_config", "validate_network_args",
            "validate_output_paths"]
 
@@ -66,6 +68,8 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="play a recorded session (runs/sessions/...) in the dashboard with a time slider, "
                              "play/pause and speed; no arm is connected and the API is read-only")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--switching", choices=sorted(SWITCHINGS), default="fixed",
+                        help="which joint a toggle reaches: " + "; ".join(f"{k}: {v}" for k, v in SWITCHINGS.items()))
 
 
 _HOST_LABEL = re.compile(r"^(?!-)[a-z0-9-]{1,63}(?<!-)$", re.IGNORECASE)
@@ -164,5 +168,5 @@ def loop_config(args: argparse.Namespace) -> Any:
         emg_calibration=args.emg_calibration, emg_stream=args.emg_stream, emg_toggle=args.emg_toggle,
         task=args.task, rate_hz=args.rate_hz, input_source=args.input_source,
         auto_dpcc_after=None if n < 0 else n, record_dir=record, checkpoint_path=checkpoint_path(args),
-        checkpoint_every_s=args.checkpoint_every_s, seed=args.seed,
+        checkpoint_every_s=args.checkpoint_every_s, seed=args.seed, switching=getattr(args, "switching", "fixed"),
     )

@@ -62,3 +62,23 @@ def test_a_paper_run_has_no_extra_keys(tmp_path: Path) -> None:
     assert "switching" not in doc
     assert set(doc["phases"]["tpc"]) == {"circuits", "toggles", "time_s", "contacts"}
     assert set(doc["circuits"][0]) == {"phase", "index", "toggles", "time_s", "contacts"}
+
+
+def test_serve_takes_a_switching_and_the_live_session_uses_it() -> None:
+    import argparse
+
+    from app.live.loop import ControlLoop
+    from app.live.serve_options import add_serve_arguments, loop_config
+
+    p = argparse.ArgumentParser()
+    add_serve_arguments(p)
+    cfg = loop_config(p.parse_args(["--task", "pick_and_place", "--switching", "adaptive", "--record-dir", "none",
+                                    "--checkpoint", "none"]))
+    assert cfg.switching == "adaptive"
+    loop = ControlLoop(cfg)
+    assert loop.session.switching.name == "adaptive" and loop.session.switching.usage is not None
+    loop.set_task("corridor3")  # a new session keeps the strategy
+    assert loop.session.switching.name == "adaptive"
+    with pytest.raises(SystemExit) as e:
+        p.parse_args(["--switching", "smart"])
+    assert e.value.code == 2
