@@ -57,6 +57,8 @@ class Snapshot:
     auto_dpcc_after: int | None
     plan: dict[str, Any] | None = None
     """The clinician's session plan (:class:`app.live.protocol.SessionPlan` as a dict), if any."""
+    switching: dict[str, Any] | None = None
+    """The switching strategy's name and ``next_joints``: the order the next toggle offers."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -196,6 +198,8 @@ class SnapshotPublisher:
             recording=recording,
             auto_dpcc_after=auto_dpcc_after,
             plan=plan,
+            switching={"name": s.switching.name,
+                       "next_joints": [s.joints[j] for j in s.switching.offer(s.state.attended)[:-1]]},
         )
         self._snapshot = snap
         return snap

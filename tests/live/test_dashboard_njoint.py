@@ -65,3 +65,18 @@ def test_a_live_loop_with_an_n_joint_task_runs_under_the_dashboard(task: str) ->
     finally:
         dash.stop()
         loop.stop()
+
+
+def test_the_status_panel_shows_the_joints_the_next_toggle_offers() -> None:
+    from app.live.dashboard._status import status_html
+
+    loop = ControlLoop(LoopConfig(task="pick_and_place", switching="adaptive", record_dir=None, checkpoint_path=None))
+    snap = loop.snapshot
+    assert snap.switching is not None and snap.switching["name"] == "adaptive"
+    # untrained: the cyclic order after the attended joint (the one left comes last, not shown)
+    assert snap.switching["next_joints"] == ["elbow", "wrist_flexion", "hand"]
+    page = status_html(snap)
+    assert 'data-testid="next-joints"' in page and "next toggle (adaptive)" in page
+    # two joints: nothing to choose, nothing shown
+    two = ControlLoop(LoopConfig(task="waypoints", switching="adaptive", record_dir=None, checkpoint_path=None))
+    assert 'data-testid="next-joints"' not in status_html(two.snapshot)

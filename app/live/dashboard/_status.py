@@ -76,6 +76,17 @@ def fault_html(fault: str | None) -> str:
             f'<div style="font-size:12px;margin-top:2px">{html.escape(fault_help(str(fault)))}</div></div>')
 
 
+def _next_joints_html(snap: Snapshot) -> str:
+    """The order the next toggle offers (with more than two joints it depends on the
+    switching strategy: the adaptive one puts the joint predicted to be wanted first)."""
+    sw = snap.switching
+    if not sw or len(snap.task_joints) < 3:
+        return ""
+    order = " → ".join(html.escape(joint_words(j)) for j in sw["next_joints"])
+    return (f'<div data-testid="next-joints" style="font-size:12px;color:#495057">next toggle ({html.escape(sw["name"])}):'
+            f' {order}</div>')
+
+
 def status_html(snap: Snapshot, *, dashboard_cost_ms: float | None = None, next_step: str | None = None) -> str:
     """The status panel: attended joint (big), DPCC engaged, mode, what to do now and
     the protocol's progress, task progress, fault (red, explained), input source,
@@ -109,6 +120,7 @@ def status_html(snap: Snapshot, *, dashboard_cost_ms: float | None = None, next_
   </div>
   <div style="font-size:11px;color:#868e96;margin-top:6px">SIGNAL {snap.signal:+.2f} · input {html.escape(snap.input_source)}{age}</div>
   {_signal_bar(snap.signal)}
+  {_next_joints_html(snap)}
   {fault}
   {guide}
   {auto}
