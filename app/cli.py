@@ -287,7 +287,12 @@ def _run_experiment(args: argparse.Namespace) -> int:
         from app.learning.settings import LearnerSettings
         from app.tasks import load_task
 
-        load_task(cfg.task)
+        from app.arms.config import load_arm_config
+
+        task = load_task(cfg.task)
+        arm_cfg = load_arm_config(cfg.arm)
+        for j in task.joints:  # a layout naming a joint this arm has not: its message, exit 2
+            arm_cfg.index(j)
         # Validate once, as the runner will build them (k=None: the paper's k, always valid).
         ControlSettings(rate_hz=cfg.rate_hz) if cfg.k is None else ControlSettings(rate_hz=cfg.rate_hz, k=cfg.k)
         LearnerSettings(gamma=(cfg.gamma,))

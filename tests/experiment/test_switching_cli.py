@@ -82,3 +82,17 @@ def test_serve_takes_a_switching_and_the_live_session_uses_it() -> None:
     with pytest.raises(SystemExit) as e:
         p.parse_args(["--switching", "smart"])
     assert e.value.code == 2
+
+
+def test_a_layout_naming_a_joint_the_arm_has_not_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from app.tasks import LAYOUTS_DIR
+
+    raw = json.loads((LAYOUTS_DIR / "corridor3.json").read_text())
+    raw["joints"][2] = "thumb"
+    raw["joint_range"]["thumb"] = raw["joint_range"].pop("wrist_flexion")
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(raw))
+    assert main(["experiment", "--task", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: unknown joint 'thumb'; this arm has ['shoulder', 'elbow', 'wrist_rotation', "
+                   "'wrist_flexion', 'hand']"]
