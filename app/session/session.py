@@ -169,6 +169,16 @@ class Session:
         """Swap the assistance strategy (between steps)."""
         self.assist.set(selection)
 
+    def set_switching(self, name: str) -> None:
+        """Swap the switching strategy (between steps; ValueError for an unknown name, nothing
+        changed). The same name keeps what it learned; another starts afresh."""
+        if name == self.switching.name:
+            return
+        n_active = self.features.n_active_nominal
+        self.switching = SwitchHook(name, self.features.n_features, len(self.joints),
+                                    alpha=self.learner_settings.alpha / n_active, lam=self.learner_settings.lambda_,
+                                    rate_hz=self.control.rate_hz)
+
     def set_learner(self, settings: LearnerSettings) -> None:
         """Swap learner settings (between steps); gamma changes the cumulant too."""
         s = settings.replace(gamma=settings.gammas(len(self.joints)))

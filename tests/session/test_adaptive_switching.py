@@ -114,3 +114,22 @@ def test_the_usage_predictions_go_into_checkpoints_and_come_back(tmp_path) -> No
     with pytest.raises(CheckpointError, match="switching predictions do not fit"):
         load_checkpoint(c, tmp_path / "bad.npz")
     assert c.switching.usage is not None and not np.abs(c.switching.usage.td.w).any()
+
+
+def test_the_switching_strategy_can_be_swapped_between_steps() -> None:
+    s, clock = _adaptive_session()
+    user = ScriptedUser(s.task)  # type: ignore[arg-type]
+    for _ in range(300):
+        s.step(user.act(s.angles, s.state.attended))
+        clock.advance(DT)
+    learned = s.switching
+    s.set_switching("adaptive")  # the same: kept, with what it learned
+    assert s.switching is learned
+    with pytest.raises(ValueError, match="unknown switching 'smart'"):
+        s.set_switching("smart")
+    assert s.switching is learned
+    s.set_switching("fixed")
+    assert s.switching.name == "fixed" and s.switching.usage is None
+    for _ in range(60):  # still steps, toggling cyclically
+        s.step(user.act(s.angles, s.state.attended))
+        clock.advance(DT)
