@@ -27,6 +27,9 @@ class SwitchHook:
         self.name = check_switching(name)
         self.n_joints = int(n_joints)
         self.switch = SwitchState()
+        self.reorders = self.name != "fixed"
+        """False for ``fixed``: the controller's cyclic toggle is kept as it is (and nothing is
+        learned), so the session's step skips the hook (a plain attribute: read every step)."""
         self._moved = True
         """Whether the user drove a joint since the last toggle (a new toggle starts a new switch)."""
         self._driven_prev = -1
@@ -35,10 +38,6 @@ class SwitchHook:
             self.usage = UsagePredictor(n_features, self.n_joints, alpha=alpha, lam=lam,
                                         horizon_steps=max(1.0, horizon_s * rate_hz))
 
-    @property
-    def reorders(self) -> bool:
-        """False for ``fixed``: the controller's cyclic toggle is kept as it is."""
-        return self.name != "fixed"
 
     @property
     def predictions(self) -> np.ndarray | None:
