@@ -1,9 +1,10 @@
 """Adaptive switching on the N-joint tasks (issue 10): the measurement behind docs/tasks.md.
 
 For each task (default ``pick_and_place`` and ``corridor3``) and seed, the paper's protocol
-(30 TPC training circuits, then 50 more) is run three times: ``--switching fixed --assist
-none`` (plain TPC with the cyclic order throughout: the baseline), ``--switching adaptive
---assist none`` and ``--switching adaptive --assist recommended``. Printed per task and
+(30 TPC training circuits, then 50 more) is run four times: ``--switching fixed --assist
+none`` (plain TPC with the cyclic order throughout: the baseline), ``fixed`` with
+``--assist recommended`` (assistance alone), ``--switching adaptive --assist none`` and
+``--switching adaptive --assist recommended``. Printed per task and
 configuration: the second phase's toggles, switching time and time per circuit (mean over
 its circuits, then over seeds) and the change against the baseline of the same seed.
 
@@ -27,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.experiment.runner import ExperimentConfig, run_experiment, summarize  # noqa: E402
 
-CONFIGS = (("fixed", "none"), ("adaptive", "none"), ("adaptive", "recommended"))
+CONFIGS = (("fixed", "none"), ("fixed", "recommended"), ("adaptive", "none"), ("adaptive", "recommended"))
 
 
 def one(task: str, switching: str, assist: str, seed: int, train: int, assisted: int) -> dict[str, Any]:
