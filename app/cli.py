@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from app.experiment.runner import ExperimentConfig
 
 from app.core.paths import check_output_dir
+from app.control.switching_names import SWITCHINGS
 from app.experiment.session_commands import (
     add_replay_parsers,
     add_report_parser,
@@ -59,6 +60,8 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--assist-param", action="append", default=[], metavar="NAME=VALUE",
                    help="a parameter of the assistance (repeatable; ranges in --list-assists)")
     p.add_argument("--list-assists", action="store_true", help="list the assistance strategies and exit")
+    p.add_argument("--switching", default="fixed", metavar="NAME",
+                   help="which joint a toggle reaches: " + "; ".join(f"{k}: {v}" for k, v in SWITCHINGS.items()))
     p.add_argument("--arm-profile", choices=sorted(ARM_PROFILE_NAMES), default="ideal",
                    help="simulated arm: ideal (exact readings, no latency) or mx (one-tick reading noise, "
                    "40 ms latency, as MX servos); scoring is on the true angles either way")
@@ -85,6 +88,7 @@ def _compare_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--assist-param", action="append", default=[], metavar="ASSIST:NAME=VALUE",
                    help="a parameter of one of the compared assistances (repeatable)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--switching", default="fixed", metavar="NAME", help=f"which joint a toggle reaches: {sorted(SWITCHINGS)}")
 
 
 def _parse_seeds(text: str) -> tuple[int, ...]:
@@ -117,7 +121,7 @@ def _run_compare(args: argparse.Namespace) -> int:
             params.setdefault(name.strip(), {}).update(parse_assignments([rest]))
         cfg = CompareConfig(task=args.task, assists=assists, assist_params=params, seeds=_parse_seeds(args.seeds),
                             train_circuits=args.train_circuits, assisted_circuits=args.assisted_circuits,
-                            workers=args.workers)
+                            workers=args.workers, switching=args.switching)
     except ValueError as e:
         return _refuse(str(e))
     problem = check_output_dir(args.out)  # before the training, not after it
@@ -164,6 +168,10 @@ def _print_table(summary: dict) -> None:
         print(f"{name.upper():<8}{ph['circuits']:>9} | {f(tg['mean']):>11}{f(tg['std']):>7}"
               f"{'-' if tg['min'] is None else tg['min']:>5} | {f(tm['mean'], 1):>9}{f(tm['std'], 1):>7}"
               f"{f(tm['min'], 1):>9} | {f(ph['contacts']['mean']):>8}")
+    if "switching" in summary:  # the N-joint measures (app.experiment.runner.extended_summary)
+        for name, ph in summary["phases"].items():
+            print(f"{name.upper():<8} switching {summary['switching']}: {f(ph['switch_time_s']['mean'], 1)} s "
+                  f"switching per circuit, {ph['grasps']['total']} grasps")
     acc = summary.get("prediction_nrmse", {}).get("end_of_training")
     if acc:
         parts = ", ".join(f"{k} {v:.3f}" for k, v in acc.items() if k != "circuit")
@@ -189,12 +197,18 @@ def _run_experiment(args: argparse.Namespace) -> int:
             seed=args.seed, k=args.k, gamma=args.gamma, rate_hz=args.rate_hz,
             assist=args.assist, assist_params=parse_assignments(args.assist_param),
             user=spec.config, user_profile=spec.profile, arm_profile=args.arm_profile,
+            switching=args.switching,
         )
         from app.control.settings import ControlSettings
         from app.learning.settings import LearnerSettings
         from app.tasks import load_task
 
-        load_task(cfg.task)
+        from app.arms.config import load_arm_config
+
+        task = load_task(cfg.task)
+        arm_cfg = load_arm_config(cfg.arm)
+        for j in task.joints:  # a layout naming a joint this arm has not: its message, exit 2
+            arm_cfg.index(j)
         # Validate once, as the runner will build them (k=None: the paper's k, always valid).
         ControlSettings(rate_hz=cfg.rate_hz) if cfg.k is None else ControlSettings(rate_hz=cfg.rate_hz, k=cfg.k)
         LearnerSettings(gamma=(cfg.gamma,))

@@ -25,13 +25,14 @@ from app.arms.config import load_arm_config
 from app.arms.sim import SimulatedArm
 from app.control.assist import AssistSelection, select_assist
 from app.control.settings import PAPER_K, ControlSettings
+from app.control.switching import check_switching
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
 from app.learning.features import FeatureConfig
 from app.learning.settings import LearnerSettings
 from app.session.clock import SimClock
 from app.session.session import Session, SessionEvent, StepRecord
 from app.tasks import CircuitResult, Task, load_task
-from app.tasks.stats import phase_stats
+from app.tasks.stats import phase_stats, switching_stats
 
 __all__ = ["ExperimentConfig", "ExperimentResult", "Run", "build_run", "run_circuits", "run_experiment",
            "summarize", "PAPER_K", "ARM_PROFILES", "ArmProfile"]
@@ -89,6 +90,9 @@ class ExperimentConfig:
     """Assistance of the second phase (``python -m app experiment --list-assists``)."""
     assist_params: Mapping[str, float] = field(default_factory=dict)
     """Overrides of the strategy's parameters (validated against its ranges)."""
+    switching: str = "fixed"
+    """Which joint a toggle reaches (:mod:`app.control.switching`): ``fixed`` (the paper's
+    cyclic order) or ``adaptive`` (learned order of upcoming use), in both phases."""
 
     def __post_init__(self) -> None:
         if self.arm_profile not in ARM_PROFILES:
@@ -104,6 +108,7 @@ class ExperimentConfig:
         else:
             ControlSettings(rate_hz=self.rate_hz, k=self.k)
         self.selection()  # refuse a bad assistance name or parameter here, with its message
+        check_switching(self.switching)
 
     def selection(self) -> AssistSelection:
         return select_assist(self.assist, self.assist_params)
@@ -161,7 +166,7 @@ def build_run(cfg: ExperimentConfig, *, learn_assist: bool | None = None) -> Run
     control = ControlSettings(mode="tpc" if cfg.train_circuits > 0 else "dpcc", k=k, rate_hz=cfg.rate_hz)
     learner = LearnerSettings(gamma=(cfg.gamma,), lambda_=cfg.lambda_, alpha=cfg.alpha)
     session = Session(backend, task, clock, control=control, learner=learner, features=FeatureConfig(),
-                      assist=cfg.selection(), learn_assist=learn_assist)
+                      assist=cfg.selection(), learn_assist=learn_assist, switching=cfg.switching)
     user_cfg = replace(cfg.user, seed=cfg.seed)
     user = SimulatedUser(task, cfg.rate_hz, user_cfg)
     return Run(cfg, task, clock, backend, session, user)
@@ -224,13 +229,24 @@ def run_experiment(
     return finish_run(run, completed, time.perf_counter() - t_wall)
 
 
+def extended_summary(result: ExperimentResult) -> bool:
+    """Whether the summary carries the N-joint measures (switching time, grasps) and the
+    switching strategy: for tasks of more than two joints and for any switching but
+    ``fixed``. A paper-style run (two joints, the fixed toggle) keeps the paper's
+    summary byte for byte."""
+    return len(result.task.joints) > 2 or result.config.switching != "fixed"
+
+
 def summarize(result: ExperimentResult) -> dict[str, Any]:
     """The Table-I-style summary (the JSON document of ``summary.json``)."""
     phases: dict[str, Any] = {}
+    extended = extended_summary(result)
     for phase in ("tpc", "dpcc"):
         cs = [c for c in result.circuits if c.phase == phase]
         phases[phase] = phase_stats(cs)
-    return {
+        if extended:
+            phases[phase].update(switching_stats(cs))
+    out = {
         "task": result.task.name,
         "seed": result.config.seed,
         "steps": len(result.records),
@@ -245,10 +261,14 @@ def summarize(result: ExperimentResult) -> dict[str, Any]:
         "phases": phases,
         "circuits": [
             {"phase": c.phase, "index": c.index, "toggles": c.toggles, "time_s": round(c.time_s, 4),
-             "contacts": c.contacts}
+             "contacts": c.contacts,
+             **({"switch_time_s": round(c.switch_time_s, 4), "grasps": c.grasps} if extended else {})}
             for c in result.circuits
         ],
     }
+    if extended:
+        out["switching"] = result.config.switching
+    return out
 
 
 _phase_stats = phase_stats

@@ -133,7 +133,8 @@ class ControlLoop:
         """Install ``session`` (default: a new one on the current backend) with a fresh
         simulated user, history and recording."""
         self.session = session if session is not None else Session(
-            self.backend, task, self.clock, control=control, learner=learner, assist=self.config.assist)
+            self.backend, task, self.clock, control=control, learner=learner, assist=self.config.assist,
+            switching=self.config.switching)
         self.user = SimulatedUser(task, control.rate_hz, UserModelConfig(seed=self.config.seed + self._session_count))
         self._session_count += 1
         self.publisher.new_session(control.rate_hz, len(task.joints))
@@ -375,9 +376,11 @@ class ControlLoop:
         task = load_task(name)  # a bad name: nothing changed
         place_sim_arm(self.backend, self.arm_config, task)
         s = self.session
+        learner = s.learner_settings
+        if len(learner.gamma) != len(task.joints):  # another number of joints: one gamma for all
+            learner = learner.replace(gamma=learner.gamma[:1])
         mode = self._start_mode() if plan is None else plan.protocol.start_mode
-        self._build_session(task, s.control.replace(mode=mode, k=self._default_k(task)), s.learner_settings,
-                            plan=plan)
+        self._build_session(task, s.control.replace(mode=mode, k=self._default_k(task)), learner, plan=plan)
         self.auto_dpcc_after = self.config.auto_dpcc_after if plan is None else plan.protocol.switch_after
 
     def set_backend(self, backend: str, arm: str | None = None, options: dict[str, Any] | None = None) -> None:

@@ -141,6 +141,8 @@ class Snapshot:
     """The clinician's session plan (:class:`app.live.protocol.SessionPlan` as a dict), if any."""
     assist: AssistView | None = None
     """What the assistance is doing (None: not known, e.g. a replay of an older recording)."""
+    switching: dict[str, Any] | None = None
+    """The switching strategy's name and ``next_joints``: the order the next toggle offers."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -282,6 +284,8 @@ class SnapshotPublisher:
             auto_dpcc_after=auto_dpcc_after,
             plan=plan,
             assist=assist_view(s, rec, prediction),
+            switching={"name": s.switching.name,
+                       "next_joints": [s.joints[j] for j in s.switching.offer(s.state.attended)[:-1]]},
         )
         self._snapshot = snap
         return snap

@@ -14,6 +14,8 @@ import socket
 from pathlib import Path
 from typing import Any
 
+from app.control.switching_names import SWITCHINGS
+
 __all__ = ["add_serve_arguments", "assist_selection", "backend_options", "checkpoint_path", "loop_config",
            "validate_assist_args", "validate_network_args", "validate_output_paths"]
 
@@ -74,6 +76,8 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                              "changeable live (PATCH /api/settings, the dashboard)")
     parser.add_argument("--assist-param", action="append", default=[], metavar="NAME=VALUE",
                         help="a parameter of --assist (repeatable; names and ranges in --list-assists)")
+    parser.add_argument("--switching", choices=sorted(SWITCHINGS), default="fixed",
+                        help="which joint a toggle reaches: " + "; ".join(f"{k}: {v}" for k, v in SWITCHINGS.items()))
 
 
 _HOST_LABEL = re.compile(r"^(?!-)[a-z0-9-]{1,63}(?<!-)$", re.IGNORECASE)
@@ -195,4 +199,5 @@ def loop_config(args: argparse.Namespace) -> Any:
         task=args.task, rate_hz=args.rate_hz, input_source=args.input_source,
         auto_dpcc_after=None if n < 0 else n, record_dir=record, checkpoint_path=checkpoint_path(args),
         checkpoint_every_s=args.checkpoint_every_s, seed=args.seed, assist=assist_selection(args),
+        switching=getattr(args, "switching", "fixed"),
     )

@@ -44,6 +44,7 @@ import numpy as np
 from app.control.controller import UserInput
 from app.inputs.user.lag import ArmLagLearner
 from app.inputs.user.motor import ForwardModel, Gain, MotorNoise
+from app.inputs.user.planner_nd import CorridorPlanner
 from app.inputs.user.planners import MazePlanner, Plan, WaypointPlanner
 from app.inputs.user.profile import UserModelConfig
 from app.inputs.user.view import MazeView, TaskView, view_of
@@ -71,9 +72,11 @@ class SimulatedUser:
         self.noise = MotorNoise(c, self.dt_s)
         self.gain = Gain(c)
         self.arm_lag = ArmLagLearner(self.dt_s)
-        self.planner: MazePlanner | WaypointPlanner
+        self.planner: MazePlanner | CorridorPlanner | WaypointPlanner
         if isinstance(self.view, MazeView):
-            self.planner = MazePlanner(self.view, c)
+            # Two joints: the paper's maze planner; more: the same rules in N-D (planner_nd).
+            self.planner = (MazePlanner(self.view, c) if len(self.view.joints) == 2
+                            else CorridorPlanner(self.view, c))
             self._margin_max = 0.5 * self.view.half_width_rad
         else:
             self.planner = WaypointPlanner(self.view, c)
