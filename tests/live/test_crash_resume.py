@@ -10,9 +10,11 @@ and ``--resume`` restores the learner from the checkpoint exactly.
 2. ``session.mcap`` (and ``steps.csv``) read back; the rows missing relative to the
    step count the API reported just before the kill are at most ~1 s worth.
 3. The checkpoint left on disk is at most ~1 s behind and is exactly the live
-   learner at its step: loaded offline into a Session, it predicts at that step's
-   recorded angles the recorded prediction, and replaying the recorded angles after
-   it reproduces every recorded prediction (a fresh learner does not).
+   learner at its step: loaded offline into a Session, it replays the recorded
+   angles of the steps after it to every recorded prediction (a fresh learner does
+   not). (Its prediction is compared by replay, not by one ``predict``: the paper's
+   features carry a decaying trace of the angles, so a feature vector depends on
+   the steps before it as well.)
 4. serve ``--resume`` runs ~2 s and is stopped cleanly. Replaying its recorded
    angles offline through a Session loaded from the same checkpoint reproduces
    every recorded prediction and ends at the weights of the resumed process's
@@ -197,27 +199,19 @@ def test_sigkill_loses_at_most_a_second_and_resume_restores_the_learner(tmp_path
     assert reported - len(csv_rows) <= RATE_HZ * 1.0 + 1
 
     # 3. The checkpoint on disk is at most ~1 s behind and is the live learner at its step:
-    # it predicts the recorded prediction of its last step, and the steps recorded after it
-    # replay from it exactly. The recorded prediction of step i is made by the weights after
-    # step i's update, which is what a checkpoint written after step i holds.
+    # the steps recorded after it replay from it exactly (as in 4, within one process).
     n_ck = _checkpoint_step(kill_ck)
     behind = reported - n_ck
     assert 0 <= behind <= RATE_HZ * 1.0 + 5, f"checkpoint {behind} steps behind the kill"
     assert len(steps) > n_ck >= 1  # the moment of the kill was chosen so (see _freeze_when_consistent)
-    last = steps[n_ck - 1]
-    s_ck, _ = _offline_session(kill_ck)
-    p_ck = s_ck.td.predict(s_ck.features(np.array(last["angle_rad"])), assume_unique=True)
-    np.testing.assert_allclose(p_ck, last["prediction_rad"], rtol=0, atol=1e-9)
+    recorded = np.array([r["prediction_rad"] for r in steps[n_ck:]])
     after, _ = _replay(kill_ck, steps[n_ck:])
-    np.testing.assert_allclose(after, np.array([r["prediction_rad"] for r in steps[n_ck:]]), rtol=0, atol=1e-9)
-    s_fresh, _ = _offline_session(None)
-    p_fresh = s_fresh.td.predict(s_fresh.features(np.array(last["angle_rad"])), assume_unique=True)
-    assert float(np.abs(p_fresh - np.array(last["prediction_rad"])).max()) > 1e-3  # the check can fail
-    q_kill, p_kill = np.array(state["angles_rad"]), np.array(state["prediction_rad"])
-    err_kill = float(np.abs(s_ck.td.predict(s_ck.features(q_kill), assume_unique=True) - p_kill).max())
-    print(f"checkpoint {behind} steps behind the kill: its step ({n_ck}) and the {len(steps) - n_ck} recorded after "
-          f"it replay exactly; at the kill-time angles it differs from the live learner by {err_kill:.4f} rad "
-          "(the learning of those steps)")
+    np.testing.assert_allclose(after, recorded, rtol=0, atol=1e-9)
+    fresh_after, _ = _replay(None, steps[n_ck:])
+    assert float(np.abs(fresh_after[0] - recorded[0]).max()) > 1e-3  # the check can fail
+    print(f"checkpoint {behind} steps behind the kill: the {len(steps) - n_ck} steps recorded after it replay "
+          f"from it to {float(np.abs(after - recorded).max()):.1e} rad; a fresh learner is off by "
+          f"{float(np.abs(fresh_after[0] - recorded[0]).max()):.3f} rad")
 
     # 4. Resume; stop cleanly; replay offline from the same checkpoint: identical learner.
     log2 = tmp_path / "serve2.log"
