@@ -302,6 +302,16 @@ def input_page(system: System, browser: object) -> Iterator[object]:
         context.close()
 
 
+def _drive_from(system: System, page: object) -> None:
+    """This input page drives and the loop runs: each input-page test sets that up itself,
+    so it passes on its own and in any order (on xdist too)."""
+    if read_settings(system.loop)["input_source"] != "browser":
+        page.get_by_role("button", name="Drive from this browser").click()  # type: ignore[attr-defined]
+        assert wait_for(lambda: read_settings(system.loop)["input_source"] == "browser", 5.0)
+        page.get_by_role("button", name="This browser is driving").wait_for(timeout=5000)  # type: ignore[attr-defined]
+    set_running(system.loop, True)
+
+
 def _why_still(system: System) -> str:
     """What the loop saw, for a failure message: a latched fault, the input's source and age."""
     s = system.loop.snapshot
@@ -344,6 +354,7 @@ class TestInputPage:
 
     def test_blur_stops_the_input(self, system: System, input_page: object) -> None:
         page = input_page
+        _drive_from(system, page)
         page.locator("#pad").click()  # type: ignore[attr-defined]
         i, before = _attended(system)
         hi, lo = system.loop.session.task.hi_rad[i], system.loop.session.task.lo_rad[i]
@@ -360,6 +371,7 @@ class TestInputPage:
 
     def test_space_toggles_and_speaks_the_new_joint(self, system: System, input_page: object) -> None:
         page = input_page
+        _drive_from(system, page)
         page.locator("#pad").click()  # type: ignore[attr-defined]
         i, _ = _attended(system)
         page.keyboard.press("Space")  # type: ignore[attr-defined]
