@@ -44,6 +44,7 @@ import pytest
 
 _WIDE_SCOPES = ("package", "module", "class")
 XDIST_WORKERS = 2
+_LOADGROUP_ENV = "DPCC_PYTEST_LOADGROUP"
 """Workers when ``-n`` is not given (the VM and CI have two cores)."""
 
 
@@ -53,7 +54,14 @@ def pytest_cmdline_main(config: pytest.Config) -> None:
     unless ``-n`` was given, xdist is not loaded (``-p no:xdist``), this is a worker, or a
     debugger or a listing wants one process (``--pdb``, ``--collect-only``). Named files
     run in one process (starting workers costs seconds) unless ``-n`` says otherwise."""
-    if not config.pluginmanager.hasplugin("xdist") or hasattr(config, "workerinput"):
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    if hasattr(config, "workerinput"):
+        # A worker builds its options from the command line, not from the controller's, so it
+        # would not know --dist loadgroup was set here and would send no group names.
+        if os.environ.get(_LOADGROUP_ENV) == "1":
+            config.option.dist = "loadgroup"
+            config.option.loadgroup = True
         return
     if config.args_source == pytest.Config.ArgsSource.ARGS:
         return
@@ -64,6 +72,7 @@ def pytest_cmdline_main(config: pytest.Config) -> None:
     config.option.numprocesses = XDIST_WORKERS
     config.option.dist = "loadgroup"
     config.option.loadscopereorder = False
+    os.environ[_LOADGROUP_ENV] = "1"  # for the workers (they inherit the environment)
 
 
 def pytest_configure(config: pytest.Config) -> None:
