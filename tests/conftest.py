@@ -20,9 +20,7 @@ halve the wall time; the options are set here and not in ``addopts`` so that
   first, run one at a time (``fcntl.flock``), and every other test waits until all
   of them are done (a file per finished one in the run's temporary folder). Waiting
   only for "no other test running" is not enough: the browser tests' loop and
-  Chromium run between their tests too, and with the load test beside them two
-  input-page tests failed twice (the likely cause: the live simulated arm, starved,
-  missed its commands and latched a fault; their messages now say).
+  Chromium run between their tests too.
 
 ``-p no:xdist`` (or ``-n 0``) runs everything in one process as before, ``-n N`` on N
 workers; a single test file or test id runs on its own either way.
