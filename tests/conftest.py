@@ -20,9 +20,7 @@ halve the wall time; the options are set here and not in ``addopts`` so that
   first, run one at a time (``fcntl.flock``), and every other test waits until all
   of them are done (a file per finished one in the run's temporary folder). Waiting
   only for "no other test running" is not enough: the browser tests' loop and
-  Chromium run between their tests too, and with the load test beside them two
-  input-page tests failed twice (the likely cause: the live simulated arm, starved,
-  missed its commands and latched a fault; their messages now say).
+  Chromium run between their tests too.
 
 ``-p no:xdist`` (or ``-n 0``) runs everything in one process as before, ``-n N`` on N
 workers; a single test file or test id runs on its own either way.
@@ -44,6 +42,7 @@ import pytest
 
 _WIDE_SCOPES = ("package", "module", "class")
 XDIST_WORKERS = 2
+_LOADGROUP_ENV = "DPCC_PYTEST_LOADGROUP"
 """Workers when ``-n`` is not given (the VM and CI have two cores)."""
 
 
@@ -53,7 +52,14 @@ def pytest_cmdline_main(config: pytest.Config) -> None:
     unless ``-n`` was given, xdist is not loaded (``-p no:xdist``), this is a worker, or a
     debugger or a listing wants one process (``--pdb``, ``--collect-only``). Named files
     run in one process (starting workers costs seconds) unless ``-n`` says otherwise."""
-    if not config.pluginmanager.hasplugin("xdist") or hasattr(config, "workerinput"):
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    if hasattr(config, "workerinput"):
+        # A worker builds its options from the command line, not from the controller's, so it
+        # would not know --dist loadgroup was set here and would send no group names.
+        if os.environ.get(_LOADGROUP_ENV) == "1":
+            config.option.dist = "loadgroup"
+            config.option.loadgroup = True
         return
     if config.args_source == pytest.Config.ArgsSource.ARGS:
         return
@@ -64,6 +70,7 @@ def pytest_cmdline_main(config: pytest.Config) -> None:
     config.option.numprocesses = XDIST_WORKERS
     config.option.dist = "loadgroup"
     config.option.loadscopereorder = False
+    os.environ[_LOADGROUP_ENV] = "1"  # for the workers (they inherit the environment)
 
 
 def pytest_configure(config: pytest.Config) -> None:
