@@ -25,3 +25,11 @@ class AssistSignals(NamedTuple):
     """Recent RMS prediction error of each bank GVF, same shape."""
     visit_count: float
     """Mean visit count of the state's tiles (the finer counting coder)."""
+    rest_rad: np.ndarray | None = None
+    """Where each joint will next come to rest (:mod:`app.learning.rest`; None: not learned)."""
+    rest_sd_rad: np.ndarray | None = None
+    """Spread of that prediction per joint."""
+    rest_direct: float = 0.0
+    """Chance that the user gets to that rest with few toggles (a direct stretch, not a staircase)."""
+    rest_count: float = 0.0
+    """How often the rest predictor has learned from states like this one (mean tile count)."""

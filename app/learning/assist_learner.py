@@ -9,7 +9,9 @@ session's own GVFs (``phi_{t-1} -> phi_t``, the paper's features):
 * a :class:`~app.learning.visits.VisitCounter` over a finer tiling of the same inputs:
   how familiar this state is;
 * a :class:`~app.learning.surprise.RecentError` of every bank GVF: how wrong the
-  predictions have been lately.
+  predictions have been lately;
+* a :class:`~app.learning.rest.RestPredictor`: where the arm will next come to rest,
+  how many toggles the user makes until then, and how sure that is.
 
 :meth:`AssistLearner.step` returns them as :class:`AssistSignals`, the confidence
 inputs of :mod:`app.control.assist`. Pure numpy, no I/O; checkpointable.
@@ -24,6 +26,7 @@ import numpy as np
 
 from app.core.signals import AssistSignals
 from app.learning.bank import DEFAULT_HORIZONS_STEPS, GVFBank
+from app.learning.rest import RestPredictor
 from app.learning.surprise import RecentError
 from app.learning.variance import ReturnVariance
 from app.learning.visits import VisitCounter
@@ -45,6 +48,17 @@ class AssistLearnerConfig:
     """Per-step decay of the visit counts (1: plain counts)."""
     error_time_constant_steps: float = 30.0
     """Averaging time of the recent prediction error (30 steps = 1 s at 30 Hz)."""
+    rest_dwell_steps: int = 60
+    """Steps at rest in a row that count as a dwell for the rest predictor (2 s at 30 Hz:
+    longer than the pause around a toggle, shorter than a waypoint's or barrier's hold)."""
+    rest_tilings: int = 16
+    """Tilings of the rest predictor's coder."""
+    rest_width: float = 0.25
+    """Tile width of the rest predictor's coder (normalised units)."""
+    rest_alpha: float = 0.2
+    """Step size of the rest predictor (divided by its tilings)."""
+    rest_few_toggles: int = 2
+    """A stretch with at most this many toggles to the rest is direct (rest predictor)."""
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -64,17 +78,28 @@ class AssistLearner:
         self.visits = VisitCounter(2 * n_j, n_tilings=config.visit_tilings, width=config.visit_width,
                                    decay=config.visit_decay)
         self.error = RecentError(self.bank.gamma, config.error_time_constant_steps)
+        self.rest = RestPredictor(n_j, dwell_steps=config.rest_dwell_steps, n_tilings=config.rest_tilings,
+                                  width=config.rest_width, alpha=config.rest_alpha,
+                                  few_toggles=config.rest_few_toggles)
         self.signals = AssistSignals(self.bank.horizons_steps, self.bank.predictions.copy(),
                                      np.zeros(self.bank.shape), np.zeros(self.bank.shape), 0.0)
 
     def step(self, prev_active: np.ndarray | None, active: np.ndarray, angles_rad: np.ndarray,
-             visit_inputs: np.ndarray, *, learning: bool = True) -> AssistSignals:
+             visit_inputs: np.ndarray, *, learning: bool = True, moved: bool = True,
+             toggled: bool = False) -> AssistSignals:
         """Learn ``prev_active -> active`` (angles at the new step) and return the signals.
 
         ``visit_inputs`` are the counting coder's inputs in [0, 1] (normalised angles and
-        traces). Without a previous step or with learning off, nothing is learned.
+        traces). ``moved``: the last command moved a joint (False: the arm rested);
+        ``toggled``: the user toggled at the last step (both for the rest predictor).
+        Without a previous step or with learning off, nothing is learned.
         """
         vis = self.visits.active(visit_inputs)
+        x01 = visit_inputs[: self.bank.n_joints]
+        self.rest.step(self.rest.features(x01), angles_rad, x01, moved=moved, toggled=toggled,
+                       learning=learning and prev_active is not None)
+        rest_tiles = self.rest.features(x01)  # the dwells may just have moved on
+        rest_rad, rest_direct, rest_sd, rest_count = self.rest.predict(rest_tiles)
         shape = self.bank.shape
         if learning and prev_active is not None:
             p = self.bank.update(prev_active, angles_rad, active)
@@ -87,18 +112,19 @@ class AssistLearner:
             var = self.variance.predict(active)
             err = self.error.error_rad
         self.signals = AssistSignals(self.bank.horizons_steps, p, np.sqrt(var).reshape(shape),
-                                     err.reshape(shape), self.visits.mean_count(vis))
+                                     err.reshape(shape), self.visits.mean_count(vis), rest_rad, rest_sd,
+                                     rest_direct, rest_count)
         return self.signals
 
     def state_dict(self) -> dict[str, np.ndarray]:
         out: dict[str, np.ndarray] = {}
         for prefix, part in (("bank", self.bank), ("variance", self.variance), ("visits", self.visits),
-                             ("error", self.error)):
+                             ("error", self.error), ("rest", self.rest)):
             out.update({f"{prefix}_{k}": v for k, v in part.state_dict().items()})
         return out
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         for prefix, part in (("bank", self.bank), ("variance", self.variance), ("visits", self.visits),
-                             ("error", self.error)):
+                             ("error", self.error), ("rest", self.rest)):
             sub = {k[len(prefix) + 1:]: v for k, v in state.items() if k.startswith(prefix + "_")}
             part.load_state_dict(sub)

@@ -39,6 +39,9 @@ class AssistHook:
         self.signals: AssistSignals | None = None
         self.output: AssistOutput | None = None
         """The strategy's output of the last step (strength, confidence, horizon, target)."""
+        self._moved = False
+        self._toggled = False
+        """Whether the last command moved a joint / was a toggle (the rest predictor's input)."""
         if learn is not False:
             self._ensure_learner()
 
@@ -112,7 +115,8 @@ class AssistHook:
         f = self.features
         tr = f.traces
         x = np.concatenate([f.normalise(angles_rad), f.normalise(angles_rad) if tr is None else tr])
-        self.signals = self.learner.step(prev_active, active, angles_rad, x, learning=learning)
+        self.signals = self.learner.step(prev_active, active, angles_rad, x, learning=learning,
+                                         moved=self._moved, toggled=self._toggled)
 
     def control(self, angles_rad: np.ndarray, prediction_rad: np.ndarray, one_minus_gamma: np.ndarray,
                 user: UserInput, state: ControllerState, settings: ControlSettings,
@@ -122,8 +126,12 @@ class AssistHook:
             # as assist_step's "paper" bit for bit (tests/control/test_assist.py) at less
             # than half the cost. Full strength whenever engaged: no output to report.
             self.output = None
-            return control_step(angles_rad, prediction_rad, user, state, settings, t_s)
-        v, state, info, self.output = assist_step(
-            angles_rad, prediction_rad, 1.0 / one_minus_gamma, self.signals, user, state, settings, t_s,
-            self.selection)
+            v, state, info = control_step(angles_rad, prediction_rad, user, state, settings, t_s)
+        else:
+            v, state, info, self.output = assist_step(
+                angles_rad, prediction_rad, 1.0 / one_minus_gamma, self.signals, user, state, settings, t_s,
+                self.selection)
+        if self.learner is not None:
+            self._moved = bool(np.any(v != 0.0))
+            self._toggled = info.toggled
         return v, state, info

@@ -99,7 +99,7 @@ def test_none_never_moves_an_unattended_joint() -> None:
     assert not info.dpcc_engaged and not out.strength.any()
 
 
-@pytest.mark.parametrize("name", ["confidence", "blend", "recommended"])
+@pytest.mark.parametrize("name", ["confidence", "blend", "recommended", "follow"])
 @pytest.mark.parametrize("sig", [signals(visits=0.0), signals(sd=1e6), None])
 def test_zero_assistance_at_zero_confidence(name: str, sig: AssistSignals | None) -> None:
     sel = select_assist(name, {"error_scale_rad": 0.0})
@@ -233,3 +233,64 @@ def test_confidence_can_gate_on_another_horizons_spread() -> None:
     assert_allclose(step("confidence", UserInput(0.5), sig=sig)[0], paper)
     gated = step("confidence", UserInput(0.5), sig=sig, sd_horizon_steps=80)[0]
     assert np.abs(gated[1:]).max() < 0.02 * np.abs(paper[1:]).max()
+
+
+# -- follow: the rest term (app.control.assist.follow, app.learning.rest) ----------------
+REST_AT = np.array([0.3, 0.4, 0.3])  # joint 1 has 0.2 rad to go, joint 2 is there
+
+
+def rest_signals(direct: float = 1.0, count: float = 1e9, sd: float = 0.0, bank_sd: float = 0.0) -> AssistSignals:
+    return signals(sd=bank_sd)._replace(rest_rad=REST_AT.copy(), rest_sd_rad=np.full(3, sd), rest_direct=direct,
+                                        rest_count=count)
+
+
+def test_follow_without_rest_and_pace_is_confidence_and_the_paper_at_full_confidence() -> None:
+    paper, _, _, _ = step("paper", UserInput(0.5))
+    sig = signals(horizons=(20,))
+    off = {"rest": 0.0, "pace": 0.0}
+    v, _, _, out = step("follow", UserInput(0.5), sig=sig, **off)
+    assert_allclose(v, paper, rtol=1e-12, atol=1e-15)
+    assert_allclose(out.strength[[1, 2]], 1.0)
+    for sd in (0.01, 0.05):
+        sig = signals(sd=sd)
+        assert_allclose(step("follow", UserInput(0.5), sig=sig, **off)[0],
+                        step("confidence", UserInput(0.5), sig=sig, sd_horizon_steps=120)[0])
+
+
+def test_rest_term_brings_the_joint_to_its_predicted_rest_at_the_users_pace() -> None:
+    v, _, _, out = step("follow", UserInput(0.5), sig=rest_signals(), rest_k=0.0)
+    v_user = 0.5 * DPCC.user_speed_rad_s
+    # joint 1 arrives when the attended joint has rest_lead (1/4) of its 0.2 rad left
+    assert v[1] == pytest.approx(v_user * 0.2 / (0.2 * 0.75))
+    assert v[2] == 0.0  # already at its rest: held where the user put it (not Eq. 1's 0.6 rad/s)
+    assert_allclose(out.target_rad[1:], REST_AT[1:]) and out.strength[1] == pytest.approx(1.0)
+    # the larger of the pace and Eq. 1 toward the rest point
+    v, _, _, _ = step("follow", UserInput(0.5), sig=rest_signals(), rest_k=0.05)
+    assert v[1] == pytest.approx(0.2 * 30 * 0.05)
+
+
+def test_rest_term_is_not_followed_when_the_user_heads_elsewhere_or_it_is_not_trusted() -> None:
+    bank = step("follow", UserInput(-0.5), sig=signals(), rest=0.0)[0]
+    away = step("follow", UserInput(-0.5), sig=rest_signals())[0]
+    assert_allclose(away, bank)  # the user drives joint 0 away from its predicted rest
+    bank = step("follow", UserInput(0.5), sig=signals(), rest=0.0)[0]
+    for sig in (rest_signals(direct=0.2), rest_signals(count=0.0), rest_signals(sd=1e3)):
+        assert_allclose(step("follow", UserInput(0.5), sig=sig)[0], bank, atol=1e-6)
+
+
+def test_rest_term_never_slows_a_joint_that_the_gated_eq1_moves_faster_its_way() -> None:
+    rest = REST_AT.copy()
+    rest[2] = 0.31  # joint 2: the rest term wants +, slowly; Eq. 1 toward PRED (0.5) wants + fast
+    sig = rest_signals()._replace(rest_rad=rest)
+    v = step("follow", UserInput(0.5), sig=sig, rest_k=0.0)[0]
+    assert v[2] == pytest.approx((PRED[2] - ANGLES[2]) * 30 * 0.1)
+
+
+@pytest.mark.parametrize("user", [UserInput(0.0), UserInput(0.04), UserInput(0.5, toggle=True)])
+def test_rest_term_keeps_the_papers_rules(user: UserInput) -> None:
+    v, _, _, out = step("follow", user, sig=rest_signals())
+    assert_array_equal(v, 0.0)
+    assert not out.strength.any()
+    _, state, _, _ = step("follow", UserInput(0.0, toggle=True), sig=rest_signals(), t_s=2.0)
+    v, _, _, _ = step("follow", UserInput(0.5), state, t_s=2.3, sig=rest_signals())
+    assert_allclose(v, [0.0, 0.1, 0.0])  # held for 0.5 s after the toggle

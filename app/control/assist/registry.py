@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from app.control.assist.base import AssistParams, Strategy, param_table
 from app.control.assist.blend import BLEND
 from app.control.assist.confidence import CONFIDENCE
+from app.control.assist.follow import FOLLOW
 from app.control.assist.multiscale import MULTISCALE
 from app.control.assist.none import NONE
 from app.control.assist.paper import PAPER
@@ -27,7 +28,7 @@ from app.control.assist.paper import PAPER
 __all__ = ["ASSISTS", "ALIASES", "AssistSelection", "select_assist", "assist_names", "describe_assists",
            "parse_assignments"]
 
-ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND)}
+ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND, FOLLOW)}
 
 ALIASES: dict[str, tuple[str, dict[str, float]]] = {
     # Eq. 1 at the paper's horizon, gated by the spread of the 120-step return: the long

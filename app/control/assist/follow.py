@@ -1,0 +1,157 @@
+"""``follow``: confidence-gated assistance that keeps pace with the user.
+
+Eq. 1 moves an unattended joint at ``(P - theta) r k`` whatever the user does, so on a
+diagonal it lags when the user is fast and pulls ahead when the user is slow: the
+learned prediction says *where* the arm goes, not *how fast* this user goes there.
+``follow`` adds a pace term (a speed term: the user sets the pace, the predictions
+the direction). With ``d = P_h - theta`` the predicted displacement of every joint
+over the bank horizon ``h`` (``pace_horizon_steps``) and ``a`` the attended joint
+moving at ``v_a = u * user_speed``,
+
+    rho_j  = clip(d_j / d_a, -max_ratio, max_ratio)     (0 unless d_a agrees with u in sign
+                                                          and |d_a| >= min_lead_rad)
+    V_j^p  = rho_j v_a                                   (move so the arm follows d)
+    V_j    = c_j gain * pick(V_j^eq1, pace * V_j^p)      (pick: the larger in magnitude when
+                                                          they agree in sign, else Eq. 1)
+
+with ``c_j`` :mod:`confidence`'s learned confidence (spread of the return at
+``sd_horizon_steps`` x visits x recent error) and ``V^eq1`` the paper's command toward the
+session's prediction. So the joint moves along the predicted direction at the user's
+pace where the prediction is trusted and the user moves the way it predicts, at least
+as fast as Eq. 1 would; at ``pace = 0`` this is exactly :mod:`confidence`; at zero
+confidence nothing moves; at full confidence, ``gain = 1`` and ``pace = 0`` it is the
+paper's command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.control.assist.base import AssistInputs, AssistOutput, Strategy, param
+from app.control.assist.confidence import ConfidenceParams, confidence_at, nearest_horizon
+from app.control.assist.confidence_terms import familiarity_term, spread_term
+from app.control.controller import dpcc_velocity
+
+__all__ = ["FollowParams", "FOLLOW", "pace_velocity"]
+
+
+@dataclass(frozen=True)
+class FollowParams(ConfidenceParams):
+    sd_horizon_steps: float = param(120.0, 0.0, 1000.0,
+                                    "bank horizon whose return spread gates (0: the paper's horizon)")
+    pace: float = param(0.0, 0.0, 4.0, "weight of the pace term (0: confidence's Eq. 1 alone)")
+    pace_horizon_steps: float = param(40.0, 1.0, 1000.0, "bank horizon whose displacement sets the direction")
+    max_ratio: float = param(1.5, 0.0, 10.0, "largest |unattended / attended| speed ratio of the pace term")
+    min_lead_rad: float = param(0.005, 0.0, 0.5,
+                                "smallest predicted displacement of the attended joint that sets a pace")
+    rest: float = param(1.0, 0.0, 4.0, "weight of the rest term: head for where the arm will next rest (0: off)")
+    rest_sd_scale_rad: float = param(0.05, 0.0, 1.0, "spread of the rest prediction at which its confidence is 1/2")
+    rest_direct: float = param(0.5, 0.0, 0.99,
+                               "the rest term acts where the chance of a direct stretch (few toggles) exceeds this")
+    rest_visit_scale: float = param(30.0, 0.0, 1e6, "visits n0 of the rest term's familiarity 1-exp(-n/n0) (0: off)")
+    rest_k: float = param(0.025, 0.0, 1.0, "Eq. 1 gain toward the rest point (fraction of the way per step)")
+    rest_lead: float = param(0.25, 0.0, 0.9,
+                             "the unattended joint arrives when the attended one has this share of its way left")
+    rest_gated: float = param(0.0, 0.0, 1.0,
+                              "1: the rest term is scaled by the confidence gate too (0: by its own confidence only)")
+    rest_max_ratio: float = param(3.0, 0.0, 10.0, "largest |unattended / attended| speed ratio toward the rest point")
+    rest_deadzone_rad: float = param(0.005, 0.0, 0.5,
+                                     "a joint this close to its predicted rest is left where the user put it")
+
+
+def pace_velocity(inp: AssistInputs, p: FollowParams) -> tuple[np.ndarray, np.ndarray]:
+    """(pace velocity of every joint, the displacement target ``P_h``) (module docstring)."""
+    sig = inp.signals
+    n = inp.angles_rad.shape[0]
+    if sig is None:
+        return np.zeros(n), inp.angles_rad.copy()
+    ix = nearest_horizon(sig.horizons_steps, np.full(n, p.pace_horizon_steps))
+    target = sig.prediction_rad[np.arange(n), ix]
+    d = target - inp.angles_rad
+    a = inp.attended
+    v_a = inp.signal * inp.settings.user_speed_rad_s
+    d_a = float(d[a])
+    if abs(d_a) < max(p.min_lead_rad, 1e-12) or d_a * v_a <= 0.0:
+        return np.zeros(n), target
+    rho = np.clip(d / d_a, -p.max_ratio, p.max_ratio)
+    v = rho * v_a
+    v[a] = 0.0
+    return v, target
+
+
+def rest_velocity(inp: AssistInputs, p: FollowParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(velocity toward the predicted rest point, its confidence, the rest point) per joint.
+
+    Confidence ``c_R = spread_term(sd_R) * clip((D - d0) / (1 - d0), 0, 1) * c_n(visits)``:
+    a straight line to the next rest is only taken where the user is likely to get there
+    with few switches (``D``: a waypoint leg, not a maze's staircase; ``d0`` = ``rest_direct``). The velocity is
+    the larger of Eq. 1 toward ``R`` (gain ``rest_k``) and a pace that brings the joint
+    to ``R`` when the attended joint has ``rest_lead`` of its way to ``R`` left. Only while
+    the user drives the attended joint toward its own ``R`` (else confidence 0: a wrong
+    prediction is never fought over), and a joint within ``rest_deadzone_rad`` of its
+    ``R`` is left alone.
+    """
+    sig = inp.signals
+    n = inp.angles_rad.shape[0]
+    if sig is None or sig.rest_rad is None or sig.rest_sd_rad is None:
+        return np.zeros(n), np.zeros(n), inp.angles_rad.copy()
+    s = inp.settings
+    target = sig.rest_rad
+    c = spread_term(sig.rest_sd_rad, p.rest_sd_scale_rad) * float(
+        np.clip((sig.rest_direct - p.rest_direct) / (1.0 - p.rest_direct), 0.0, 1.0)) * familiarity_term(
+        sig.rest_count, p.rest_visit_scale)
+    d = target - inp.angles_rad
+    a = inp.attended
+    v_a = inp.signal * s.user_speed_rad_s
+    d_a = float(d[a])
+    if d_a * v_a <= 0.0 or abs(d_a) < max(p.min_lead_rad, 1e-12):
+        # The user is not heading where the prediction says: it is not followed.
+        return np.zeros(n), np.zeros(n), target
+    eq1 = dpcc_velocity(target, inp.angles_rad, s.rate_hz, p.rest_k)
+    pace = np.clip(d / (d_a * (1.0 - p.rest_lead)), -p.rest_max_ratio, p.rest_max_ratio) * v_a
+    v = pick(eq1, pace)
+    v = np.where(np.abs(d) < p.rest_deadzone_rad, 0.0, v)
+    v[a] = 0.0
+    return v, c, target
+
+
+def pick(eq1: np.ndarray, pace: np.ndarray) -> np.ndarray:
+    """Per joint the larger-magnitude of two same-signed commands; Eq. 1 where they disagree."""
+    agree = eq1 * pace > 0.0
+    bigger = np.where(np.abs(pace) > np.abs(eq1), pace, eq1)
+    return np.where(agree, bigger, np.where(eq1 == 0.0, pace, eq1))
+
+
+def follow_step(inp: AssistInputs, p: FollowParams) -> AssistOutput:
+    s = inp.settings
+    n = inp.angles_rad.shape[0]
+    h_ix = (np.zeros(n, dtype=np.int64) if inp.signals is None
+            else nearest_horizon(inp.signals.horizons_steps, inp.paper_horizon_steps))
+    c = confidence_at(inp, p, h_ix)
+    eq1 = dpcc_velocity(inp.prediction_rad, inp.angles_rad, s.rate_hz, s.k)
+    if p.pace > 0.0:
+        pv, _ = pace_velocity(inp, p)
+        cmd = pick(eq1, p.pace * pv)
+    else:
+        cmd = eq1
+    v = c * (p.gain * cmd)
+    strength = np.minimum(c * p.gain, 1.0)
+    target = inp.prediction_rad
+    if p.rest > 0.0:
+        vr, cr, rest_target = rest_velocity(inp, p)
+        share = np.minimum(p.rest * cr, 1.0) * (1.0 - p.rest_gated + p.rest_gated * c)
+        # Where the rest term is trusted it decides, but never slows a joint the gated
+        # Eq. 1 already moves its way (a maze's corner: the short prediction turns first).
+        faster = (vr * v > 0.0) & (np.abs(v) > np.abs(vr))
+        v = share * np.where(faster, v, vr) + (1.0 - share) * v
+        c = np.maximum(c, cr)
+        strength = share + (1.0 - share) * strength
+        target = np.where(share > 0.5, rest_target, target)
+    return AssistOutput(v, strength, c, np.asarray(inp.paper_horizon_steps, dtype=np.float64), target)
+
+
+FOLLOW = Strategy(
+    "follow", "confidence's gated Eq. 1 plus a pace term: unattended joints move along the learned "
+    "predicted direction at the user's own speed", FollowParams, follow_step, needs_signals=True)
