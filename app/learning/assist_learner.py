@@ -127,4 +127,6 @@ class AssistLearner:
         for prefix, part in (("bank", self.bank), ("variance", self.variance), ("visits", self.visits),
                              ("error", self.error), ("rest", self.rest)):
             sub = {k[len(prefix) + 1:]: v for k, v in state.items() if k.startswith(prefix + "_")}
+            if prefix == "rest" and not sub:
+                continue  # a checkpoint from before the rest predictor: it starts fresh
             part.load_state_dict(sub)

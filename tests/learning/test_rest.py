@@ -155,3 +155,17 @@ def test_the_session_teaches_the_rest_predictor_from_its_own_commands() -> None:
     assert where is not None and where.rest_rad is not None
     n = rest.n_joints
     assert_allclose(rest.dwells[:n], s.features.normalise(s.angles), atol=1e-9)
+
+
+def test_an_assist_checkpoint_without_the_rest_predictor_still_loads() -> None:
+    from app.learning.assist_learner import AssistLearner
+    from app.learning.features import FeatureVector
+
+    f = FeatureVector(np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    a = AssistLearner(f.n_features, np.array([-1.0, -1.0]), alpha=0.01, lam=0.9, n_active=f.n_active_nominal)
+    old = {k: v for k, v in a.state_dict().items() if not k.startswith("rest_")}
+    b = AssistLearner(f.n_features, np.array([-1.0, -1.0]), alpha=0.01, lam=0.9, n_active=f.n_active_nominal)
+    b.load_state_dict(old)
+    assert not b.rest.w.any()
+    with pytest.raises(KeyError):
+        b.load_state_dict({k: v for k, v in a.state_dict().items() if k != "rest_w"})
