@@ -31,9 +31,14 @@ __all__ = ["ASSISTS", "ALIASES", "AssistSelection", "select_assist", "assist_nam
 ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND, FOLLOW)}
 
 ALIASES: dict[str, tuple[str, dict[str, float]]] = {
-    # Eq. 1 at the paper's horizon, gated by the spread of the 120-step return: the long
-    # horizon sees a corner coming before the 20-step prediction cuts it (docs/assistance.md).
-    "recommended": ("confidence", {"sd_scale_rad": 0.03, "sd_horizon_steps": 120.0}),
+    # Eq. 1 at the paper's horizon, gated by the spread of the 120-step return (the long
+    # horizon sees a corner coming before the 20-step prediction cuts it), plus the learned
+    # rest term (head for where the arm will next rest, at the user's pace): on the four
+    # tuning layouts, 5 seeds, fewer toggles and fewer contacts than `paper` on each and
+    # never slower (docs/assistance.md). The gate alone (`confidence` with
+    # sd_horizon_steps=120) has fewer maze contacts but is slower than `paper` on
+    # maze_descent and does nothing on waypoint circuits.
+    "recommended": ("follow", {}),
 }
 """Alias -> (strategy, parameter overrides on its defaults)."""
 
