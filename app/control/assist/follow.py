@@ -1,26 +1,30 @@
-"""``follow``: confidence-gated assistance that keeps pace with the user.
+"""``follow`` (the ``recommended`` alias): confidence-gated Eq. 1 plus a learned rest term.
 
-Eq. 1 moves an unattended joint at ``(P - theta) r k`` whatever the user does, so on a
-diagonal it lags when the user is fast and pulls ahead when the user is slow: the
-learned prediction says *where* the arm goes, not *how fast* this user goes there.
-``follow`` adds a pace term (a speed term: the user sets the pace, the predictions
-the direction). With ``d = P_h - theta`` the predicted displacement of every joint
-over the bank horizon ``h`` (``pace_horizon_steps``) and ``a`` the attended joint
-moving at ``v_a = u * user_speed``,
+Two additions to :mod:`confidence` (Eq. 1 scaled by the learned confidence ``c_j``; here
+gated by the spread of the 120-step return by default):
+
+**The rest term** (``rest`` > 0, on by default; :func:`rest_velocity`). The learner
+(:mod:`app.learning.rest`) predicts ``R``, where the arm will next come to rest, and
+``D``, the chance that the user gets there with few toggles. Where that is trusted
+(confidence ``c_R``) and the user drives the attended joint toward its own ``R_a``, each
+unattended joint heads for ``R_j`` at the user's pace, arriving while the attended joint
+still has ``rest_lead`` of its way left, so the user need not toggle to it:
+
+    V_j = c_R V_j^rest + (1 - c_R) V_j^conf     (V^rest never slower than a same-signed V^conf)
+
+**The pace term** (``pace`` > 0, off by default: it did not help on the maze). With
+``d = P_h - theta`` the bank's predicted displacement over ``pace_horizon_steps`` and
+``a`` the attended joint moving at ``v_a = u * user_speed``,
 
     rho_j  = clip(d_j / d_a, -max_ratio, max_ratio)     (0 unless d_a agrees with u in sign
                                                           and |d_a| >= min_lead_rad)
-    V_j^p  = rho_j v_a                                   (move so the arm follows d)
-    V_j    = c_j gain * pick(V_j^eq1, pace * V_j^p)      (pick: the larger in magnitude when
-                                                          they agree in sign, else Eq. 1)
+    V_j^conf = c_j gain * pick(V_j^eq1, pace * rho_j v_a)   (pick: the larger in magnitude
+                                                             when they agree in sign, else Eq. 1)
 
-with ``c_j`` :mod:`confidence`'s learned confidence (spread of the return at
-``sd_horizon_steps`` x visits x recent error) and ``V^eq1`` the paper's command toward the
-session's prediction. So the joint moves along the predicted direction at the user's
-pace where the prediction is trusted and the user moves the way it predicts, at least
-as fast as Eq. 1 would; at ``pace = 0`` this is exactly :mod:`confidence`; at zero
-confidence nothing moves; at full confidence, ``gain = 1`` and ``pace = 0`` it is the
-paper's command.
+At ``rest = pace = 0`` this is exactly :mod:`confidence`; at zero confidence (and no
+trusted rest prediction) nothing moves; at full confidence, ``gain = 1`` and both terms off
+it is the paper's command. The paper's rules (move only while the user moves, hold after
+a toggle) are applied around it by :func:`app.control.assist.step.assist_step`.
 """
 
 from __future__ import annotations
