@@ -102,7 +102,7 @@ def test_api_schema_states_the_range(spec: FieldSpec) -> None:
 def test_every_api_setting_has_a_field() -> None:
     api = set(SettingsUpdate.model_fields)
     # (The assistance's parameters are tabled per strategy: tests/control/test_assist_fields.py.)
-    assert api == {s.name for s in ALL} | {"assist", "assist_params", "assist_strategy"}
+    assert api == {s.name for s in ALL} | {"assist", "assist_params", "assist_strategy", "switching"}
 
 
 def _cli_actions() -> list[tuple[str, argparse.Action]]:

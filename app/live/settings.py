@@ -32,8 +32,9 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from app.control.assist import AssistSelection, assist_names, select_assist
 from app.control.assist.fields import assist_catalogue, culprit
 from app.control.settings import CONTROL_FIELDS, Mode
+from app.control.switching_names import SWITCHINGS, check_switching
 from app.core.fields import FieldSpec
-from app.learning.settings import LEARNER_FIELDS
+from app.learning.settings import LEARNER_FIELDS, public_name, public_names
 from app.live.input_arbiter import INPUT_FIELDS, InputSource
 from app.live.loop import ControlLoop
 
@@ -80,6 +81,10 @@ _ASSIST_ENUM: dict[str, Any] = {"enum": assist_names()}
 """The names ``assist`` takes, for the schema (``select_assist`` is what refuses others)."""
 
 
+_SWITCHING_ENUM: dict[str, Any] = {"enum": sorted(SWITCHINGS)}
+"""The names ``switching`` takes, for the schema (``check_switching`` is what refuses others)."""
+
+
 class SettingsUpdate(BaseModel):
     """A partial settings change; omitted fields stay as they are (ranges: :data:`SETTINGS_FIELDS`)."""
 
@@ -102,6 +107,9 @@ class SettingsUpdate(BaseModel):
                                description="assistance strategy of the DPCC mode (or an alias); starts from "
                                            "its default parameters")
     assist_params: dict[str, float] | None = Field(None, description=_assist_params_doc())
+    switching: str | None = Field(None, max_length=64, json_schema_extra=_SWITCHING_ENUM,
+                                  description="which joint a toggle reaches: " + "; ".join(
+                                      f"{k}: {v}" for k, v in SWITCHINGS.items()))
     assist_strategy: str | None = Field(None, max_length=64,
                                         description="read-only (it follows from assist): accepted only if it is "
                                                     "the strategy in force after the change, so that GET's body "
@@ -142,6 +150,8 @@ class SettingsRead(BaseModel):
     """The strategy it runs."""
     assist_params: dict[str, float]
     """All of the strategy's parameters in force."""
+    switching: str
+    """The switching strategy (``fixed``: the paper's cyclic toggle)."""
 
 
 _CONTROL = frozenset(CONTROL_FIELDS.names)
@@ -158,7 +168,7 @@ def read_settings(loop: ControlLoop) -> dict[str, Any]:
         automation_speed_cap_rad_s=c.automation_speed_cap_rad_s, rate_hz=c.rate_hz,
         input_source=loop.input_source, input_timeout_s=loop.input_timeout_s,
         assist=s.assist.selection.name, assist_strategy=s.assist.selection.strategy_name,
-        assist_params=s.assist.selection.params.to_dict(),
+        assist_params=s.assist.selection.params.to_dict(), switching=s.switching.name,
     ).model_dump(by_alias=True)
 
 
@@ -190,7 +200,7 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
     changes = upd.model_dump(exclude_unset=True, by_alias=False)
     for name, value in changes.items():
         if value is None:
-            raise SettingsError(name if name != "lambda_" else "lambda", "may not be null")
+            raise SettingsError(public_name(name), "may not be null")
 
     def swap() -> dict[str, Any]:
         s = loop.session
@@ -200,6 +210,11 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
         if want_strategy is not None and after.strategy_name != want_strategy:
             raise SettingsError("assist_strategy", f"is set by assist: {after.name!r} runs "
                                                    f"{after.strategy_name!r}, not {want_strategy!r}")
+        if "switching" in changes:
+            try:
+                check_switching(changes["switching"])
+            except ValueError as e:
+                raise SettingsError("switching", str(e)) from None
         ctrl = {k: v for k, v in changes.items() if k in _CONTROL}
         lrn = {k: v for k, v in changes.items() if k in _LEARNER}
         try:
@@ -241,10 +256,13 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
         if new_assist is not None:
             loop.config = replace(loop.config, assist=new_assist)  # later sessions start with it
             s.set_assist(new_assist)
+        if "switching" in changes:
+            loop.config = replace(loop.config, switching=changes["switching"])  # later sessions too
+            s.set_switching(changes["switching"])
         if changes:
             from app.session.session import SessionEvent
 
-            data = {k if k != "lambda_" else "lambda": v for k, v in changes.items() if k != "assist_params"}
+            data = public_names({k: v for k, v in changes.items() if k != "assist_params"})
             if new_assist is not None:
                 data["assist"] = new_assist.to_dict()
             s.events.append(SessionEvent("settings", loop.clock.now(), s.step_index, "update", data))

@@ -25,11 +25,17 @@ def _settings_events(loop: Any) -> list[dict[str, Any]]:
 
 
 def test_get_reports_the_assistance_and_its_parameters(client: Any) -> None:
+    from app.control.assist.registry import ALIASES
+
+    strategy = ALIASES["recommended"][0]
     s = client.patch("/api/settings", json={"assist": "recommended"}).json()
-    assert s["assist"] == "recommended" and s["assist_strategy"] == "confidence"
-    names = [r["name"] for r in param_table(ASSISTS["confidence"].params_type)]
+    assert s["assist"] == "recommended" and s["assist_strategy"] == strategy
+    names = [r["name"] for r in param_table(ASSISTS[strategy].params_type)]
     assert list(s["assist_params"]) == names
-    assert s["assist_params"]["sd_horizon_steps"] == 120.0  # the alias's own value, not the default 0
+    assert s["assist_params"] == select_assist("recommended").params.to_dict()
+    assert client.get("/api/settings").json() == s
+    s = client.patch("/api/settings", json={"assist": "confidence", "assist_params": {"sd_horizon_steps": 120}}).json()
+    assert s["assist_params"]["sd_horizon_steps"] == 120.0 and s["assist_strategy"] == "confidence"
     assert client.get("/api/settings").json() == s
 
 
@@ -136,7 +142,9 @@ def test_the_catalogue_lists_every_name_with_its_parameter_ranges(client: Any) -
         for r in rows:
             p = entry["params"][r["name"]]
             assert (p["lo"], p["hi"]) == (r["lo"], r["hi"]) and p["lo"] <= p["default"] <= p["hi"]
-    assert cat["recommended"]["strategy"] == "confidence"
+    from app.control.assist.registry import ALIASES
+
+    assert cat["recommended"]["strategy"] == ALIASES["recommended"][0]
     # A value the catalogue offers is one the API takes.
     p = cat["multiscale"]["params"]["h_max_steps"]
     r = client.patch("/api/settings", json={"assist": "multiscale", "assist_params": {"h_max_steps": p["hi"]}})
@@ -148,3 +156,18 @@ def test_openapi_documents_the_assistance(client: Any) -> None:
     assert props["assist"]["enum"] == assist_names()
     doc = props["assist_params"]["description"]
     assert "confidence: sd_scale_rad [0, 1]" in doc and "paper: none" in doc
+
+
+def test_the_switching_strategy_is_a_setting(client: Any, loop: Any) -> None:
+    """``switching`` changes the running session's and later sessions' strategy; a bad name
+    is a 422 naming the field, with nothing else of the request changed."""
+    before = client.get("/api/settings").json()
+    assert before["switching"] == "fixed"
+    r = client.patch("/api/settings", json={"switching": "nope", "k": 0.5})
+    _assert_names(r, "switching")
+    assert client.get("/api/settings").json() == before
+    r = client.patch("/api/settings", json={"switching": "adaptive"})
+    assert r.status_code == 200, r.text
+    assert r.json()["switching"] == "adaptive" and loop.session.switching.name == "adaptive"
+    assert loop.config.switching == "adaptive"
+    assert _settings_events(loop)[-1] == {"switching": "adaptive"}

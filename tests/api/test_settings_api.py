@@ -24,9 +24,11 @@ def test_get_settings_has_every_field(client: Any) -> None:
     s = client.get("/api/settings").json()
     assert set(s) == {"mode", "k", "gamma", "lambda", "alpha", "learning", "user_speed_rad_s",
                       "hold_after_toggle_s", "deadband", "automation_speed_cap_rad_s", "rate_hz",
-                      "input_source", "input_timeout_s", "assist", "assist_strategy", "assist_params"}
+                      "input_source", "input_timeout_s", "assist", "assist_strategy", "assist_params",
+                      "switching"}
     assert s["mode"] == "tpc" and s["input_source"] == "sim"
     assert (s["assist"], s["assist_strategy"], s["assist_params"]) == ("paper", "paper", {})  # the reproduction
+    assert s["switching"] == "fixed"  # the paper's cyclic toggle
     assert s["k"] == pytest.approx(0.025)  # the paper's gain for the waypoint task
     assert s["gamma"] == [0.95, 0.95]  # one per controlled joint
 

@@ -72,8 +72,17 @@ def test_a_strategy_added_later_is_read_from_its_own_table(monkeypatch: pytest.M
     assert entry["params"]["reach_rad"]["default"] == 0.2 and entry["summary"] == "added later"
 
 
-def test_an_alias_starts_from_its_overrides() -> None:
+def test_an_alias_starts_from_its_overrides(monkeypatch: pytest.MonkeyPatch) -> None:
+    from app.control.assist.registry import ALIASES
+
+    strategy, over = ALIASES["recommended"]
     cat = assist_catalogue()
-    assert cat["recommended"]["strategy"] == "confidence"
-    assert cat["recommended"]["params"]["sd_horizon_steps"]["default"] == 120.0
+    assert cat["recommended"]["strategy"] == strategy
+    for name, value in over.items():
+        assert cat["recommended"]["params"][name]["default"] == value
+    # An alias with an override (the earlier recommended): the catalogue shows the alias's value.
+    monkeypatch.setitem(ALIASES, "gated", ("confidence", {"sd_horizon_steps": 120.0}))
+    cat = assist_catalogue()
+    assert cat["gated"]["strategy"] == "confidence"
+    assert cat["gated"]["params"]["sd_horizon_steps"]["default"] == 120.0
     assert cat["confidence"]["params"]["sd_horizon_steps"]["default"] == 0.0
