@@ -171,8 +171,10 @@ class RestPredictor:
                 or cn.shape != self.counts.shape:
             raise ValueError("rest predictor arrays do not fit")
         length, start = int(c[0]), int(c[1])
-        if not (0 <= length <= self.max_steps and 0 <= start < self.max_steps):
+        if not (0 <= length <= self.max_steps and 0 <= start < self.max_steps) or int(c[2]) < 0 or int(c[3]) < 0:
             raise ValueError("rest predictor counters out of range")
+        if tiles.size and (tiles.dtype.kind not in "iu" or int(tiles.min()) < 0 or int(tiles.max()) >= w.shape[0]):
+            raise ValueError(f"rest predictor tile indices outside [0, {w.shape[0]})")
         self.w, self.s = w.copy(), s.copy()
         self.dwells, self.counts = dw.copy(), cn.copy()
         self._tiles, self._toggles = tiles.astype(np.int64), tog.astype(np.int64)

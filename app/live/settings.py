@@ -232,12 +232,10 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
             new_l = s.learner_settings.replace(**lrn) if lrn else s.learner_settings
         except ValueError as e:
             raise SettingsError(next(iter(lrn)), str(e)) from None
-        # (Selecting EMG drops stale samples; refused when no EMG is configured.)
-        if changes.get("input_source") == "emg":
-            try:
-                loop.select_emg()
-            except ValueError as e:
-                raise SettingsError("input_source", str(e)) from None
+        # EMG is refused when none is configured; selecting it (below, once nothing else can
+        # refuse) drops stale samples.
+        if changes.get("input_source") == "emg" and loop.emg is None:
+            raise SettingsError("input_source", "no EMG input configured (serve --emg-calibration ...)")
         # All validated: apply together, between two steps. The learner goes first:
         # its step-size check is the only one left that can refuse, and it changes
         # nothing when it does.
@@ -248,6 +246,8 @@ def apply_settings(loop: ControlLoop, update: SettingsUpdate | dict[str, Any]) -
                 raise SettingsError(next(iter(lrn)), str(e)) from None
         if ctrl:
             s.set_control(new_c)
+        if changes.get("input_source") == "emg":
+            loop.select_emg()
         if "input_source" in changes:
             loop.input_source = changes["input_source"]
             loop.release_input(loop.input_source)

@@ -102,10 +102,11 @@ class AssistHook:
         return learner
 
     def finish_load(self, learner: AssistLearner | None) -> None:
-        """Install what :meth:`prepare_load` built (a checkpoint without one keeps the current;
-        a strategy that needs no signals, without ``learn``, installs none: nothing to pay for)."""
-        if learner is not None and (self.force_learn or self.selection.strategy.needs_signals
-                                    or self.learner is not None):
+        """Install what :meth:`prepare_load` built (a checkpoint without one keeps the current).
+        It is installed even under a strategy that needs no signals (e.g. ``paper``): what was
+        learned keeps learning and goes into the next checkpoint, instead of being dropped by
+        a resume under another strategy and overwritten by the next save."""
+        if learner is not None:
             self.learner = learner
             self.signals = None
 

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from app.learning.gvf import TrueOnlineTD
+from app.control.switching_names import check_switching
 
 if TYPE_CHECKING:
     from app.session.session import Session
@@ -44,6 +45,10 @@ def _meta(session: Session) -> dict[str, Any]:
         "learner": session.learner_settings.to_dict(),
         "task": session.task.name,
         "step": session.step_index,
+        # Which strategies made the learned arrays (``switch_*``, ``assist_*``): a resume
+        # restores the switching strategy with its predictions (see load_checkpoint).
+        "switching": session.switching.name,
+        "assist": session.assist.selection.to_dict(),
     }
 
 
@@ -135,18 +140,30 @@ def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
         assist_state = session.assist.prepare_load(data)
     except ValueError as e:
         raise CheckpointError(f"checkpoint {path}: assistance learner does not fit ({e})") from None
-    if session.switching.usage is not None and any(k.startswith("switch_") for k in data):
+    # The switching strategy that learned the ``switch_*`` arrays comes back with them (a
+    # live PATCH may have chosen it after the service started with another).
+    switching = str(meta.get("switching", session.switching.name))
+    sw_state = {k[len("switch_"):]: v for k, v in data.items() if k.startswith("switch_")}
+    try:
+        check_switching(switching)
+    except ValueError as e:
+        raise CheckpointError(f"checkpoint {path}: {e}") from None
+    if sw_state and switching != "fixed":
         try:
-            scratch_sw = TrueOnlineTD(session.td.n_features, session.switching.n_joints, 0.1, 0.0, 0.0,
+            scratch_sw = TrueOnlineTD(session.td.n_features, len(session.joints), 0.1, 0.0, 0.0,
                                       backend="numpy")
-            sw_state = {k[len("switch_"):]: v for k, v in data.items() if k.startswith("switch_")}
             scratch_sw.load_state_dict(sw_state)
-            if not np.isfinite(np.asarray(sw_state["w"], dtype=np.float64)).all():
-                raise ValueError("non-finite weights")
+            # An all-NaN v_old is the "never stepped" mark (gvf.py), not damage.
+            bad = sorted(k for k, v in sw_state.items() if np.asarray(v).dtype.kind == "f"
+                         and not np.isfinite(v).all() and not (k == "v_old" and np.isnan(v).all()))
+            if bad:
+                raise ValueError(f"non-finite values in {bad}")
         except (KeyError, ValueError) as e:
             raise CheckpointError(f"checkpoint {path}: switching predictions do not fit ({e})") from None
     session.set_learner(learner)
     session.td.load_state_dict(state)
+    if sw_state and switching != "fixed":
+        session.set_switching(switching)
     session.switching.load_state_dict(data)
     session.assist.finish_load(assist_state)
     session.features.traces = None if np.isnan(tr).any() else tr

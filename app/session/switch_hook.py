@@ -61,9 +61,16 @@ class SwitchHook:
         return joint
 
     def offer(self, attended: int) -> tuple[int, ...]:
-        """The order a toggle would offer now, from ``attended`` (for the dashboard)."""
+        """The order the next toggles would reach now, ``attended`` last (for the dashboard).
+
+        In a switch in progress (a toggle, no movement since) the next toggle continues the
+        offer made at the switch's first toggle (:func:`~app.control.switching.next_joint`),
+        not a fresh ranking from the joint attended now."""
         if self.usage is None:
             return fixed_offer(attended, self.n_joints)
+        sw, n = self.switch, self.n_joints
+        if sw.offer and not self._moved and len(sw.offer) == n and sw.offer[sw.position] == attended:
+            return tuple(sw.offer[(sw.position + 1 + i) % n] for i in range(n))
         return adaptive_offer(attended, self.usage.predictions)
 
     def set_learner(self, alpha: float, lam: float) -> None:

@@ -125,6 +125,15 @@ def test_checkpoint_that_does_not_fit_is_refused() -> None:
     bad = dict(state, counters=np.array([10**6, 0, 0, 0]))
     with pytest.raises(ValueError, match="out of range"):
         RestPredictor(2).load_state_dict(bad)
+    for counters in ([0, 0, -1, 0], [0, 0, 0, -5]):
+        with pytest.raises(ValueError, match="out of range"):
+            RestPredictor(2).load_state_dict(dict(state, counters=np.array(counters)))
+    # Tile indices into w: negative ones would wrap, too large ones fail later in the loop.
+    for value in (-1, state["w"].shape[0]):
+        tiles = state["tiles"].copy()
+        tiles[0, 0] = value
+        with pytest.raises(ValueError, match="tile indices outside"):
+            RestPredictor(2).load_state_dict(dict(state, tiles=tiles))
 
 
 def test_the_session_teaches_the_rest_predictor_from_its_own_commands() -> None:

@@ -114,6 +114,36 @@ def test_the_usage_predictions_go_into_checkpoints_and_come_back(tmp_path) -> No
     with pytest.raises(CheckpointError, match="switching predictions do not fit"):
         load_checkpoint(c, tmp_path / "bad.npz")
     assert c.switching.usage is not None and not np.abs(c.switching.usage.td.w).any()
+    # traces that are not finite too: they would poison the weights a few steps later
+    data["switch_w"] = np.asarray(a.switching.usage.td.w)
+    data["switch_e"] = np.full_like(data["switch_e"], np.nan)
+    np.savez(tmp_path / "bad_e.npz", **data)
+    with pytest.raises(CheckpointError, match="non-finite values in \\['e'\\]"):
+        load_checkpoint(c, tmp_path / "bad_e.npz")
+
+
+def test_a_resume_under_fixed_switching_restores_the_adaptive_strategy_that_learned(tmp_path) -> None:
+    """A checkpoint carries its switching strategy: resumed into a session started with
+    ``fixed`` (a service restarted without the live PATCH), the predictions are not dropped."""
+    from app.session.checkpoint import load_checkpoint, save_checkpoint
+
+    a, clock = _adaptive_session()
+    user = ScriptedUser(a.task)  # type: ignore[arg-type]
+    for _ in range(600):
+        a.step(user.act(a.angles, a.state.attended))
+        clock.advance(DT)
+    save_checkpoint(a, tmp_path / "c.npz")
+    task, clock2 = task_from_dict(LAYOUT), SimClock()
+    arm = SimulatedArm(CFG, clock=clock2, initial_rad=np.zeros(CFG.n_joints))
+    arm.connect()
+    b = Session(arm, task, clock2, control=ControlSettings(mode="tpc"))
+    assert b.switching.name == "fixed"
+    load_checkpoint(b, tmp_path / "c.npz")
+    assert b.switching.name == "adaptive" and b.switching.usage is not None
+    np.testing.assert_array_equal(b.switching.usage.td.w, a.switching.usage.td.w)  # type: ignore[union-attr]
+    save_checkpoint(b, tmp_path / "again.npz")
+    with np.load(tmp_path / "again.npz") as z:
+        assert "switch_w" in z.files
 
 
 def test_the_switching_strategy_can_be_swapped_between_steps() -> None:

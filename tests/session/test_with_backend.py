@@ -104,3 +104,28 @@ def test_a_damaged_assistance_state_is_still_refused() -> None:
     state[key] = np.full_like(state[key], np.nan)
     with pytest.raises(ValueError, match="non-finite"):
         s.assist.prepare_load(state)
+
+
+def test_a_resume_under_paper_keeps_what_the_assistance_learned(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Resumed under a strategy that needs no signals, the learned assistance state is kept
+    and saved again (not dropped and then overwritten by the next checkpoint)."""
+    from app.control.assist import select_assist
+    from app.session.checkpoint import load_checkpoint, save_checkpoint
+
+    clock, task = SimClock(), load_task("maze")
+    s = Session(_arm(clock, task), task, clock, control=ControlSettings(mode="dpcc"),
+                assist=select_assist("recommended"))
+    for _ in range(60):
+        s.step(UserInput(1.0, False))
+        clock.advance(1 / 30)
+    save_checkpoint(s, tmp_path / "c.npz")
+    t = Session(_arm(clock, task), task, clock, control=ControlSettings(mode="dpcc"))
+    assert t.assist.learner is None
+    load_checkpoint(t, tmp_path / "c.npz")
+    assert t.assist.learner is not None
+    save_checkpoint(t, tmp_path / "again.npz")
+    with np.load(tmp_path / "c.npz") as a, np.load(tmp_path / "again.npz") as b:
+        keys = [k for k in a.files if k.startswith("assist_")]
+        assert keys and all(k in b.files for k in keys)
+        for k in keys:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)

@@ -157,5 +157,6 @@ def follow_step(inp: AssistInputs, p: FollowParams) -> AssistOutput:
 
 
 FOLLOW = Strategy(
-    "follow", "confidence's gated Eq. 1 plus a pace term: unattended joints move along the learned "
-    "predicted direction at the user's own speed", FollowParams, follow_step, needs_signals=True)
+    "follow", "confidence's gated Eq. 1 plus a learned rest term: unattended joints head for where the arm "
+    "will next come to rest, at the user's pace (an optional pace term, off by default)", FollowParams,
+    follow_step, needs_signals=True)
