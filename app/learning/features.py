@@ -104,7 +104,7 @@ class FeatureVector:
         self._last_active = np.empty(0, dtype=np.int64)
         self._last_active.flags.writeable = False
         self._spare: np.ndarray | None = None
-        """An index buffer :func:`app.learning.fused.learn_angles` did not use (reused next step)."""
+        """An index buffer a compiled call did not use (:meth:`_adopt`; reused next step)."""
         self._tr: list[float] | None = None
         self._nb = None
         self._q_shape = (self.n_joints,)
@@ -165,6 +165,20 @@ class FeatureVector:
         """Forget the traces; the next call starts them at the current angles."""
         self.traces = None if angles_rad is None else self.normalise(angles_rad)
 
+    def _adopt(self, buf: np.ndarray, k: int) -> np.ndarray:
+        """The active set a compiled kernel wrote into ``buf``: its first ``k`` indices,
+        made read-only and kept as the last set; ``k < 0``: the tiles did not change, the
+        last set stands and ``buf`` is kept as scratch for the next compiled call
+        (:func:`app.learning.fused.learn_angles`)."""
+        if k < 0:
+            self._spare = buf
+            return self._last_active
+        self._spare = None
+        active = buf if k == buf.shape[0] else buf[:k]
+        active.flags.writeable = False
+        self._last_active = active
+        return active
+
     def __call__(self, angles_rad: np.ndarray) -> np.ndarray:
         """Advance the traces with ``angles_rad`` and return the active indices.
 
@@ -176,13 +190,7 @@ class FeatureVector:
             q = np.asarray(angles_rad, dtype=np.float64)
             if q.shape != self._q_shape:
                 q = q.reshape(self._q_shape)
-            k = self._nb(q, *self._nb_args, out)
-            if k < 0:
-                return self._last_active
-            active = out if k == out.shape[0] else out[:k]
-            active.flags.writeable = False
-            self._last_active = active
-            return active
+            return self._adopt(out, self._nb(q, *self._nb_args, out))
         u = self._normalise_f(np.asarray(angles_rad, dtype=np.float64).reshape(self.n_joints))
         if self._tr is None:
             tr = u

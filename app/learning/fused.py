@@ -63,14 +63,7 @@ def learn_angles(features: FeatureVector, td: TrueOnlineTD, angles_rad: np.ndarr
     out = np.empty(td.n_gvfs)
     k = nb.features_step(q, *features._nb_args, buf, last, prev, td._m, td._vec, td._ints, td._marks,
                          gain, td.alpha, learn, prev is last, out)
-    if k < 0:  # the same tiles: the last set again (buf was scratch: keep it)
-        features._spare = buf
-        return last, out
-    features._spare = None
-    active = buf if k == buf.shape[0] else buf[:k]
-    active.flags.writeable = False
-    features._last_active = active
-    return active, out
+    return features._adopt(buf, k), out
 
 
 class AngleStep:
@@ -113,11 +106,4 @@ class AngleStep:
         out = np.empty(self._n_out)
         k = nb.features_step(angles_rad, fstate, istate, table, buf, last, prev, m, vec, ints, marks,
                              gain, td.alpha, learn, prev is last, out)
-        if k < 0:
-            features._spare = buf
-            return last, out
-        features._spare = None
-        active = buf if k == buf.shape[0] else buf[:k]
-        active.flags.writeable = False
-        features._last_active = active
-        return active, out
+        return features._adopt(buf, k), out
