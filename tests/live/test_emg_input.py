@@ -92,3 +92,44 @@ def test_calibration_routine_rest_then_contraction(tmp_path: Path, monkeypatch: 
     assert saved.s_min == tuple(cal["s_min"]) and loop.emg.decoder.cal == saved
     with pytest.raises(ValueError, match="phase"):
         loop.start_emg_calibration("sleep", 1.0)
+
+
+def test_a_refused_patch_leaves_the_emg_decoder_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Selecting EMG resets the decoder and drops buffered samples, so it must come after every
+    check that can refuse the PATCH (21e8b3d: it ran before the learner's own step-size check,
+    so a refused change of ``alpha`` together with ``input_source=emg`` reset a decoder the
+    user was driving with)."""
+    clock = _Clock()
+    gen = SyntheticEmg(3, 200.0, bursts=[Burst(0, 0.2, 2.0, 0.5)], seed=3)  # site A held from 0.2 s
+    stream = SyntheticEmgStream(gen, clock=clock.now)
+    cal = EmgCalibration(s_min=(0.05, 0.05, 0.05), s_max=(0.35, 0.35, 0.35))
+    cal.save(tmp_path / "cal.json")
+    monkeypatch.setattr(ControlLoop, "_make_emg", staticmethod(
+        lambda cfg: EmgInput(stream, EmgDecoder(EmgCalibration.load(cfg.emg_calibration), EmgDecoderConfig()),
+                             clock=clock.now)))
+    loop = ControlLoop(LoopConfig(task="waypoints", input_source="emg", emg_calibration=tmp_path / "cal.json"),
+                       clock=clock, sleep=lambda s: None)
+    try:
+        for _ in range(30):  # 1 s: the decoder has taken samples and site A's level is up
+            loop.tick()
+            clock.t += 1 / 30
+        decoder = loop.emg.decoder
+        samples, levels = decoder.samples, decoder.levels.copy()
+        assert samples > 0 and levels[0] > 0.5
+        alpha = loop.session.learner_settings.alpha
+
+        def refuse(settings: object) -> None:  # the learner's own check refuses (the last one left)
+            raise ValueError("alpha refused by the learner")
+
+        monkeypatch.setattr(loop.session, "set_learner", refuse)
+        clock.t += 0.1  # new samples wait in the stream: a select would drop them
+        with pytest.raises(SettingsError, match="alpha"):
+            apply_settings(loop, {"input_source": "emg", "alpha": 0.2})
+        assert loop.emg.decoder is decoder and decoder.samples == samples
+        assert (decoder.levels == levels).all(), "a refused PATCH reset the EMG decoder"
+        assert loop.session.learner_settings.alpha == alpha
+        monkeypatch.undo()
+        rec = loop.tick()  # the waiting samples were not dropped: the signal goes on
+        assert decoder.samples > samples and rec.signal > 0.5
+    finally:
+        loop.stop()
