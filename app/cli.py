@@ -91,25 +91,10 @@ def _compare_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--switching", default="fixed", metavar="NAME", help=f"which joint a toggle reaches: {sorted(SWITCHINGS)}")
 
 
-def _parse_seeds(text: str) -> tuple[int, ...]:
-    try:
-        if "," in text:
-            seeds = tuple(int(x) for x in text.split(","))
-        elif "-" in text.strip("-"):
-            a, b = text.split("-")
-            seeds = tuple(range(int(a), int(b) + 1))
-        else:
-            seeds = tuple(range(int(text)))
-    except ValueError:
-        raise ValueError(f"--seeds: expected N, A-B or a list, got {text!r}") from None
-    if not seeds:
-        raise ValueError(f"--seeds {text!r} names no seed")
-    return seeds
-
-
 def _run_compare(args: argparse.Namespace) -> int:
     from app.control.assist import parse_assignments
     from app.experiment.compare import CompareConfig, compare, format_table, write_compare
+    from app.experiment.seeds import parse_seeds
 
     try:
         assists = tuple(a.strip() for a in args.assists.split(",") if a.strip())
@@ -119,7 +104,7 @@ def _run_compare(args: argparse.Namespace) -> int:
             if not sep:
                 raise ValueError(f"--assist-param needs ASSIST:NAME=VALUE, got {item!r}")
             params.setdefault(name.strip(), {}).update(parse_assignments([rest]))
-        cfg = CompareConfig(task=args.task, assists=assists, assist_params=params, seeds=_parse_seeds(args.seeds),
+        cfg = CompareConfig(task=args.task, assists=assists, assist_params=params, seeds=parse_seeds(args.seeds, bare="count"),
                             train_circuits=args.train_circuits, assisted_circuits=args.assisted_circuits,
                             workers=args.workers, switching=args.switching)
     except ValueError as e:

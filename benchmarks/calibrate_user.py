@@ -82,18 +82,13 @@ def sensitivity_values(name: str, value: float, lo: float, hi: float) -> list[fl
     return sorted({min(hi, max(lo, value * 0.5)), min(hi, max(lo, value * 1.5))} - {value})
 
 
-def parse_seeds(text: str) -> list[int]:
-    if "-" in text:
-        a, b = text.split("-")
-        return list(range(int(a), int(b) + 1))
-    return [int(x) for x in text.split(",")]
-
-
 def main() -> None:
+    from app.experiment.seeds import parse_seeds
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", default="0-4", help="seeds of the calibration and mx parts")
-    ap.add_argument("--sweep-seeds", default="0-2", help="seeds of the delay and profile parts")
-    ap.add_argument("--sens-seeds", default="0", help="seeds of the sensitivity part")
+    ap.add_argument("--seeds", default="0-4", help="seeds of the calibration and mx parts (A-B, a comma-separated list such as 1,3,5, or one seed N)")
+    ap.add_argument("--sweep-seeds", default="0-2", help="seeds of the delay and profile parts (A-B, a comma-separated list such as 1,3,5, or one seed N)")
+    ap.add_argument("--sens-seeds", default="0", help="seeds of the sensitivity part (A-B, a comma-separated list such as 1,3,5, or one seed N)")
     ap.add_argument("--circuits", type=int, default=30, help="TPC circuits per session (the paper: 30)")
     ap.add_argument("--parts", default="calib,delay,profiles,mx,mxprofiles,sens")
     ap.add_argument("--workers", type=int, default=2)
@@ -101,9 +96,9 @@ def main() -> None:
 
     from app.inputs.user import UserModelConfig, available_profiles, param_ranges
 
-    seeds = parse_seeds(args.seeds)
-    sweep = parse_seeds(args.sweep_seeds)
-    sens_seeds = parse_seeds(args.sens_seeds)
+    seeds = list(parse_seeds(args.seeds, bare="seed"))
+    sweep = list(parse_seeds(args.sweep_seeds, bare="seed", option="--sweep-seeds"))
+    sens_seeds = list(parse_seeds(args.sens_seeds, bare="seed", option="--sens-seeds"))
     parts = args.parts.split(",")
     n = args.circuits
     groups: dict[tuple[str, ...], list[tuple[str, dict[str, float], int, str, int]]] = {}

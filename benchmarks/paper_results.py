@@ -18,12 +18,17 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 from pathlib import Path
 from typing import Any
 
-from app.experiment.runner import ExperimentConfig
-from app.sweep import Cell, expand_cells, sweep
-from app.tasks import load_task
+# The checkout this script lives in, not whichever ``app`` is installed.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from app.experiment.runner import ExperimentConfig  # noqa: E402
+from app.experiment.seeds import parse_seeds  # noqa: E402
+from app.sweep import Cell, expand_cells, sweep  # noqa: E402
+from app.tasks import load_task  # noqa: E402
 
 PROTOCOL = {"maze": (30, 53), "waypoints": (29, 50)}
 
@@ -35,13 +40,6 @@ def paper_cells(tasks: list[str], seeds: list[int]) -> list[Cell]:
         n_train, n_dpcc = PROTOCOL[load_task(t).kind]
         cells += expand_cells([t], {}, seeds, ExperimentConfig(task=t, train_circuits=n_train, dpcc_circuits=n_dpcc))
     return cells
-
-
-def parse_seeds(text: str) -> list[int]:
-    if "-" in text:
-        a, b = text.split("-")
-        return list(range(int(a), int(b) + 1))
-    return [int(x) for x in text.split(",")]
 
 
 def print_table(rows: list[dict[str, Any]], seeds: list[int], workers: int) -> None:
@@ -73,14 +71,14 @@ def print_table(rows: list[dict[str, Any]], seeds: list[int], workers: int) -> N
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", default="0-4")
+    ap.add_argument("--seeds", default="0-4", help="the seeds (A-B, a comma-separated list such as 1,3,5, or one seed N)")
     ap.add_argument("--tasks", default="maze,maze_descent,waypoints,waypoints_wide")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--engine", choices=("local", "ray"), default="local")
     ap.add_argument("--out", type=Path, default=Path("runs/paper_results"))
     ap.add_argument("--json", help="also write all summaries to this file")
     args = ap.parse_args()
-    seeds = parse_seeds(args.seeds)
+    seeds = list(parse_seeds(args.seeds, bare="seed"))
     outcome = sweep(paper_cells(args.tasks.split(","), seeds), args.out, grid={}, engine=args.engine,
                     workers=args.workers)
     print_table(outcome.rows, seeds, outcome.meta["workers"])

@@ -57,16 +57,11 @@ def _change(rs: list[dict[str, Any]], k: str) -> tuple[float, float, int]:
     return statistics.fmean(rel), statistics.stdev(rel) if len(rel) > 1 else 0.0, sum(x < 0 for x in rel)
 
 
-def parse_seeds(text: str) -> list[int]:
-    if "-" in text:
-        a, b = text.split("-")
-        return list(range(int(a), int(b) + 1))
-    return [int(x) for x in text.split(",")]
-
-
 def main() -> None:
+    from app.experiment.seeds import parse_seeds
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", default="0-4")
+    ap.add_argument("--seeds", default="0-4", help="the seeds (A-B, a comma-separated list such as 1,3,5, or one seed N)")
     ap.add_argument("--users", type=int, default=0, help="a population of N users instead of seeds")
     ap.add_argument("--user", default="default")
     ap.add_argument("--tasks", default="maze,maze_descent,waypoints,waypoints_wide")
@@ -74,7 +69,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", help="also write all summaries to this file")
     args = ap.parse_args()
-    idx = list(range(args.users)) if args.users else parse_seeds(args.seeds)
+    idx = list(range(args.users)) if args.users else list(parse_seeds(args.seeds, bare="seed"))
     jobs = [(t, a, args.user, i, args.users) for a in args.arm_profiles.split(",") for t in args.tasks.split(",")
             for i in idx]
     with ProcessPoolExecutor(args.workers) as ex:
