@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from app.experiment.runner import ExperimentConfig
 
 from app.core.paths import check_output_dir
+from app.core.run_lock import lock_output_dir
 from app.control.switching_names import SWITCHINGS
 from app.experiment.session_commands import (
     add_replay_parsers,
@@ -46,7 +47,9 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-circuits", type=int, default=30, help="TPC training circuits (paper: 30 maze, 29 waypoints)")
     p.add_argument("--dpcc-circuits", type=int, default=53, help="DPCC circuits (paper: 53 maze, 50 waypoints)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("runs/experiment"), help="output folder")
+    p.add_argument("--out", type=Path, default=Path("runs/experiment"),
+                   help="output folder (default runs/experiment); a run locks it, so a second run started on the "
+                        "same folder while one is writing is refused at once (exit 2): give each its own --out")
     p.add_argument("--json", action="store_true", help="print exactly the summary.json document on stdout")
     from app.control.settings import CONTROL_FIELDS
     from app.learning.settings import LEARNER_FIELDS
@@ -81,7 +84,8 @@ def _compare_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--assists", default="paper,recommended",
                    help="comma-separated assistances (see experiment --list-assists)")
     p.add_argument("--seeds", default="5", help="N (seeds 0..N-1), A-B, or a comma-separated list")
-    p.add_argument("--out", type=Path, default=Path("runs/compare"), help="output folder")
+    p.add_argument("--out", type=Path, default=Path("runs/compare"),
+                   help="output folder (default runs/compare; locked while a run writes it, as for experiment)")
     p.add_argument("--json", action="store_true", help="print exactly the compare.json document on stdout")
     p.add_argument("--train-circuits", type=int, default=None, help="TPC training circuits (default: the paper's)")
     p.add_argument("--assisted-circuits", type=int, default=None, help="assisted circuits (default: the paper's)")
@@ -112,11 +116,16 @@ def _run_compare(args: argparse.Namespace) -> int:
     problem = check_output_dir(args.out)  # before the training, not after it
     if problem:
         return _refuse(problem)
-    doc = compare(cfg)
-    paths = write_compare(doc, args.out)
-    if args.json:
-        sys.stdout.write(paths["json"].read_text())
-    else:
+    try:
+        lock = lock_output_dir(args.out)  # one run per folder (app/core/run_lock.py)
+    except ValueError as e:
+        return _refuse(str(e))
+    with lock:
+        doc = compare(cfg)
+        paths = write_compare(doc, args.out)
+        if args.json:  # read back while the folder is still this run's
+            sys.stdout.write(paths["json"].read_text())
+    if not args.json:
         print(format_table(doc))
         print(f"wrote {args.out}/: compare.json compare.csv compare.png")
     return 0 if doc["completed"] else 1
@@ -167,8 +176,7 @@ def _print_table(summary: dict) -> None:
 
 def _run_experiment(args: argparse.Namespace) -> int:
     from app.control.assist import describe_assists, parse_assignments
-    from app.experiment.outputs import prediction_accuracy, step_columns, write_outputs
-    from app.experiment.runner import ExperimentConfig, run_experiment, summarize
+    from app.experiment.runner import ExperimentConfig
 
     if args.list_assists:
         print("\n".join(describe_assists()))
@@ -203,9 +211,21 @@ def _run_experiment(args: argparse.Namespace) -> int:
     problem = check_output_dir(args.out)
     if problem:  # before minutes of simulation, not after
         return _refuse(problem)
+    try:
+        lock = lock_output_dir(args.out)  # one run per folder (app/core/run_lock.py)
+    except ValueError as e:
+        return _refuse(str(e))
+    with lock:
+        if spec.users > 1:
+            return _run_population(args, cfg, spec.users)
+        return _run_single(args, cfg)
 
-    if spec.users > 1:
-        return _run_population(args, cfg, spec.users)
+
+def _run_single(args: argparse.Namespace, cfg: ExperimentConfig) -> int:
+    """One session of the protocol, its outputs written to ``--out`` (locked by the caller)."""
+    from app.experiment.outputs import prediction_accuracy, step_columns, write_outputs
+    from app.experiment.runner import run_experiment, summarize
+
     total = cfg.train_circuits + cfg.dpcc_circuits
     bar = None
     if sys.stderr.isatty():
