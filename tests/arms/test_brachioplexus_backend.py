@@ -22,6 +22,7 @@ from app.session.clock import RealClock
 from app.session.session import Session
 from app.tasks import load_task
 from app.control.controller import UserInput
+from tests.waiting import wait_until
 
 CFG = load_arm_config("bento_arm")
 N = CFG.n_joints
@@ -29,15 +30,6 @@ M = CFG.limit_margin_ticks
 LO = np.array([j.min_tick + M for j in CFG.joints])
 HI = np.array([j.max_tick - M for j in CFG.joints])
 START = {1: 1900, 2: 2100, 3: 2048, 4: 2000, 5: 2300}
-
-
-def wait_until(cond, timeout_s: float = 1.0) -> bool:  # type: ignore[no-untyped-def]
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return bool(cond())
 
 
 @pytest.fixture
@@ -70,7 +62,7 @@ def test_reads_the_emulated_servos(rig) -> None:  # type: ignore[no-untyped-def]
 
 def test_connect_holds_every_joint_where_it_is(rig) -> None:  # type: ignore[no-untyped-def]
     emu, arm = rig
-    assert wait_until(lambda: len(emu.commands) >= 1)
+    wait_until(lambda: len(emu.commands) >= 1, 1.0, "len(emu.commands) >= 1")
     first = emu.commands[0]
     assert first.goal_ticks == tuple(START[i] for i in range(1, 6))
     assert min(first.speed_units) >= 1
@@ -98,7 +90,7 @@ def test_velocity_moves_the_emulated_joint_at_that_speed(rig) -> None:  # type: 
     while time.monotonic() - t0 < 0.6:
         arm.read()
         sends.append((time.monotonic(), arm.send(v)))
-        time.sleep(1 / 30)
+        time.sleep(1 / 30)  # a driver's 30 Hz command rate in real time: the speed under test
     moved = emu.positions_rad() - q0
     # The sent speed, for as long as commands kept coming (each reaches 0.15 s ahead).
     expected = commanded_path(sends, t0, time.monotonic(), arm.commander.horizon_s)
@@ -115,16 +107,19 @@ def test_bad_packets_are_dropped_and_counted_and_the_state_stays_good(rig) -> No
     bad_checksum[-1] ^= 0x55
     unknown = encode_state([*crazy, ServoState(9, 4000, 0, 0, 35, 0)])
     emu.set_silent(True)  # only the injected packets now
-    time.sleep(0.03)
+    # Every state packet sent before the silence has reached the backend's reader thread.
+    wait_until(lambda: arm.stats.get("rx_packets", 0) >= emu.stats["states_sent"], 1.0,
+               lambda: f"backend received {arm.stats} of the emulator's {emu.stats}")
     before = arm.stats
     for p in (b"\xff\xff", b"\x00\x00" + bytes(encode_state(crazy))[2:], bytes(bad_checksum),
               encode_state(crazy) + b"\x00", unknown):
         emu.send_raw(p)
     kinds = ("bad_short", "bad_header", "bad_checksum", "bad_length", "bad_id")
-    assert wait_until(lambda: all(arm.stats.get(k, 0) > before.get(k, 0) for k in kinds))
+    wait_until(lambda: all(arm.stats.get(k, 0) > before.get(k, 0) for k in kinds), 1.0,
+               lambda: f"every bad kind {kinds} counted: {arm.stats}")
     assert arm.stats["rx_valid"] == before["rx_valid"]
     emu.set_silent(False)
-    assert wait_until(lambda: arm.stats["rx_valid"] > before["rx_valid"])
+    wait_until(lambda: arm.stats["rx_valid"] > before["rx_valid"], 1.0, "arm.stats['rx_valid'] > before['rx_valid']")
     assert_array_equal(arm.read().angles_rad, good)
 
 
@@ -134,7 +129,7 @@ def test_a_lossy_corrupting_link_still_gives_only_true_readings(rig) -> None:  #
     truth = np.array([START[i] for i in range(1, 6)])
     for _ in range(40):
         assert_array_equal(arm.read().extra["position_ticks"], truth)
-        time.sleep(0.01)
+        time.sleep(0.01)  # 40 reads over 0.4 s of a lossy link in real time: the behaviour under test
     s = arm.stats
     assert sum(v for k, v in s.items() if k.startswith("bad_")) > 0
     assert emu.stats["states_lost"] > 0
@@ -144,17 +139,17 @@ def test_silence_is_a_fault_within_the_stale_timeout_and_recovers(rig) -> None: 
     emu, arm = rig
     arm.read()
     emu.set_silent(True)
-    time.sleep(arm.stale_timeout_s + 0.05)
+    time.sleep(arm.stale_timeout_s + 0.05)  # the backend's staleness timeout on the real clock is the subject
     with pytest.raises(BackendError, match="old"):
         arm.read()
     with pytest.raises(BackendError):
         arm.send(np.full(N, 0.1))
     n = len(emu.commands)
     arm.hold()  # a hold still goes out, to the last known positions
-    assert wait_until(lambda: len(emu.commands) > n)
+    wait_until(lambda: len(emu.commands) > n, 1.0, "len(emu.commands) > n")
     assert emu.commands[-1].goal_ticks == tuple(START[i] for i in range(1, 6))
     emu.set_silent(False)
-    assert wait_until(lambda: _reads(arm))
+    wait_until(lambda: _reads(arm), 1.0, "_reads(arm)")
     assert arm.stats["stale_reads"] >= 1
 
 
@@ -169,7 +164,7 @@ def _reads(arm: BrachIOplexusArm) -> bool:
 def test_a_hot_servo_is_a_fault(rig) -> None:  # type: ignore[no-untyped-def]
     emu, arm = rig
     emu.set_temperature(2, 81)
-    assert wait_until(lambda: not _reads(arm))
+    wait_until(lambda: not _reads(arm), 1.0, "not _reads(arm)")
     with pytest.raises(BackendError, match="servo 2 at 81 C"):
         arm.read()
 
@@ -179,20 +174,20 @@ def test_session_latches_a_fault_and_holds_when_brachioplexus_goes_silent(rig) -
     session = Session(arm, load_task("waypoints"), RealClock())
     for _ in range(5):
         assert session.step(UserInput(0.8, False)).fault is None
-        time.sleep(1 / 30)
+        time.sleep(1 / 30)  # the session's steps at 30 Hz against a real-time emulator
     emu.set_silent(True)
-    time.sleep(arm.stale_timeout_s + 0.05)
+    time.sleep(arm.stale_timeout_s + 0.05)  # silence for longer than the staleness timeout: the subject
     n = len(emu.commands)
     rec = session.step(UserInput(0.8, False))
     assert rec.fault is not None and "read failed" in session.fault  # type: ignore[operator]
     assert_array_equal(rec.command_rad_s, 0.0)
-    assert wait_until(lambda: len(emu.commands) > n)
+    wait_until(lambda: len(emu.commands) > n, 1.0, "len(emu.commands) > n")
     hold = emu.commands[-1]
     assert hold.speed_units == (arm.commander.stop_speed_units,) * N
     # Safe state: the arm settles and stays put.
-    time.sleep(0.3)
+    time.sleep(0.3)  # the servos decelerate in the emulator's real time
     q = emu.positions_ticks()
-    time.sleep(0.2)
+    time.sleep(0.2)  # and then nothing moves for 0.2 s: an absence, observed over real time
     assert_array_equal(emu.positions_ticks(), q)
 
 
@@ -208,7 +203,7 @@ def test_no_command_the_emulator_receives_has_speed_zero_or_a_goal_outside_the_l
     for v in stream:
         arm.send(np.array(v))
     arm.hold()
-    assert wait_until(lambda: len(emu.commands) >= n0 + len(stream) + 1)
+    wait_until(lambda: len(emu.commands) >= n0 + len(stream) + 1, 1.0, "len(emu.commands) >= n0 + len(stream) + 1")
     for c in list(emu.commands)[n0:]:
         assert min(c.speed_units) >= 1
         assert (np.array(c.goal_ticks) >= LO).all() and (np.array(c.goal_ticks) <= HI).all()
@@ -224,7 +219,7 @@ def test_the_emulator_receives_exactly_the_commanders_output() -> None:
             arm.send(np.array([0.2, 0, 0, 0, -0.5]))
             cmd = arm.last_command
             assert cmd is not None
-            assert wait_until(lambda: len(emu.commands) >= 2)
+            wait_until(lambda: len(emu.commands) >= 2, 1.0, "len(emu.commands) >= 2")
             got = emu.commands[-1]
             assert got.goal_ticks == tuple(cmd.goal_ticks) and got.speed_units == tuple(cmd.speed_units)
         finally:

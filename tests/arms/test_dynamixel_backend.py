@@ -21,6 +21,7 @@ from app.emulators.mx_servo import ERR
 from app.session.clock import RealClock
 from app.session.session import Session
 from app.tasks import load_task
+from tests.waiting import wait_until
 
 pytest.importorskip("serial", reason="the dynamixel backend needs pyserial")
 
@@ -36,16 +37,6 @@ START = {1: 1900, 2: 2100, 3: 2048, 4: 2000, 5: 2300}
 START_T = np.array([START[i] for i in range(1, 6)])
 TIMEOUT_S = 0.3
 """Bus time-out for the emulator: generous, so a loaded test machine does not fail a read."""
-
-
-def wait_until(cond, timeout_s: float = 1.0) -> bool:  # type: ignore[no-untyped-def]
-    """Sync writes get no answer: give the emulator a moment to apply them."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return bool(cond())
 
 
 @pytest.fixture(params=["bulk", "per_servo"])
@@ -82,7 +73,7 @@ def test_connect_switches_torque_on_holding_each_servo_where_it_is(rig) -> None:
     w = emu.sync_writes[0]
     assert [w.goal_ticks[i] for i in range(1, 6)] == START_T.tolist()
     assert min(w.speed_units.values()) >= 1
-    time.sleep(0.05)
+    time.sleep(0.05)  # an absence over the emulator's real time: nothing moves
     assert_array_equal(emu.positions_ticks(), START_T)  # nothing jumped
 
 
@@ -92,7 +83,7 @@ def test_disconnect_switches_torque_off() -> None:
         arm.connect()
         arm.disconnect()
         arm.disconnect()  # idempotent
-        assert wait_until(lambda: not any(emu.torque().values()))
+        wait_until(lambda: not any(emu.torque().values()), 1.0, "not any(emu.torque().values())")
 
 
 def test_reads_position_speed_load_voltage_temperature(rig) -> None:  # type: ignore[no-untyped-def]
@@ -113,7 +104,7 @@ def test_velocity_moves_the_emulated_joint_at_that_speed(rig) -> None:  # type: 
     while time.monotonic() - t0 < 0.6:
         arm.read()
         sends.append((time.monotonic(), arm.send(v)))
-        time.sleep(1 / 30)
+        time.sleep(1 / 30)  # a driver's 30 Hz command rate in real time: the speed under test
     moved = emu.positions_rad() - q0
     # The sent speed, for as long as commands kept coming (each reaches 0.15 s ahead).
     expected = commanded_path(sends, t0, time.monotonic(), arm.commander.horizon_s)
@@ -156,7 +147,7 @@ def test_a_hardware_error_switches_torque_off_and_latches(rig, bits: int) -> Non
     emu.inject_error(2, bits)
     with pytest.raises(BackendError, match="servo 2"):
         arm.read()
-    assert wait_until(lambda: not any(emu.torque().values()))
+    wait_until(lambda: not any(emu.torque().values()), 1.0, "not any(emu.torque().values())")
     assert arm.fault is not None
     with pytest.raises(BackendError, match="torque is off"):
         arm.send(np.zeros(N))
@@ -172,14 +163,14 @@ def test_a_temperature_above_the_arm_limit_is_a_hardware_fault() -> None:
         emu.set_temperature(5, 71)
         with pytest.raises(BackendError, match="servo 5 at 71 C, above 70 C"):
             arm.read()
-        assert wait_until(lambda: not any(emu.torque().values()))
+        wait_until(lambda: not any(emu.torque().values()), 1.0, "not any(emu.torque().values())")
         arm.disconnect()
 
 
 def test_a_stale_reading_refuses_motion(rig) -> None:  # type: ignore[no-untyped-def]
     emu, arm = rig
     arm.read()
-    time.sleep(arm.stale_timeout_s + 0.02)
+    time.sleep(arm.stale_timeout_s + 0.02)  # the backend's staleness timeout on the real clock is the subject
     with pytest.raises(BackendError, match="old"):
         arm.send(np.full(N, 0.1))
 
@@ -193,9 +184,9 @@ def test_session_latches_a_fault_on_a_hardware_error(rig) -> None:  # type: igno
     rec = session.step(UserInput(0.8, False))
     assert rec.fault is not None and "overload" in rec.fault
     assert_array_equal(rec.command_rad_s, 0.0)
-    assert wait_until(lambda: not any(emu.torque().values()))
+    wait_until(lambda: not any(emu.torque().values()), 1.0, "not any(emu.torque().values())")
     q = emu.positions_ticks()
-    time.sleep(0.1)
+    time.sleep(0.1)  # torque off: nothing moves for 0.1 s, an absence observed over real time
     assert_array_equal(emu.positions_ticks(), q)
 
 

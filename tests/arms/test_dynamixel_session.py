@@ -12,6 +12,7 @@ from app.arms.config import load_arm_config
 from app.emulators.harness import BackendRecorder, path_error, start_ticks
 from app.live.loop import ControlLoop, LoopConfig
 from app.tasks import load_task
+from tests.waiting import poll_until
 
 pytest.importorskip("serial", reason="the dynamixel backend needs pyserial")
 
@@ -30,8 +31,9 @@ def allowance_ticks(sends: list[tuple[float, np.ndarray]], t: float, lag_s: floa
     return 2.0 + (max(recent) if recent else 0.0) * lag_s / TICK
 
 
-DRIVE_S = 8.0
-"""How long the simulated user drives the emulated arm."""
+DRIVE_TIMEOUT_S = 20.0
+"""At most this long the simulated user drives the emulated arm (it is done once it has
+driven the elbow 0.1 rad, over at least 120 ticks and 140 commands: about 4-5 s)."""
 
 
 @pytest.mark.slow
@@ -46,19 +48,29 @@ def test_session_drives_the_emulated_dynamixel_bus() -> None:
         try:
             loop.call(lambda: loop.session.set_control(loop.session.control.replace(mode="dpcc")))
             samples = []
-            # 8 s: the simulated user first holds the start waypoint for 3 s, then reacts and
+            # The simulated user first holds the start waypoint for 3 s, then reacts and
             # drives the elbow 0.1 rad about 4.1 s in (seed 0, measured headless).
-            t_end = time.monotonic() + DRIVE_S
-            while time.monotonic() < t_end:
-                time.sleep(0.1)
+            elbow = CFG.index("elbow")
+
+            def driven() -> bool:  # what the assertions below need, and no longer
+                q = [a[elbow] for _, a in list(rec.reads)]
+                return (len(q) > 1 and max(q) - min(q) > 0.1 and loop.timing().ticks >= 120
+                        and len(emu.sync_writes) >= 140)
+
+            t_end = time.monotonic() + DRIVE_TIMEOUT_S
+            while not driven() and time.monotonic() < t_end:
+                time.sleep(0.1)  # one sample of the loop's view against the emulator's truth per 0.1 s
                 snap = loop.snapshot
                 age_s = loop.clock.now() - snap.t_s
                 samples.append((time.monotonic(), age_s, emu.positions_rad(), np.array(snap.angles_all_rad)))
             snap = loop.snapshot
             timing = loop.timing()
             loop.call(lambda: loop.set_running(False))  # the user lets go: every joint holds
-            time.sleep(0.4)
-            settled = np.abs(emu.positions_rad() - np.array(loop.snapshot.angles_all_rad))
+            def gap() -> np.ndarray:
+                return np.abs(emu.positions_rad() - np.array(loop.snapshot.angles_all_rad))
+
+            poll_until(lambda: gap().max() <= 1.0 * TICK, 0.4)  # held within 0.4 s (asserted below)
+            settled = gap()
         finally:
             loop.stop()
         writes = list(emu.sync_writes)
