@@ -15,6 +15,7 @@ from app.arms.protocol_dynamixel import (
 )
 from app.emulators.dynamixel_emulator import DynamixelBusEmulator, main
 from app.emulators.mx_servo import ERR
+from tests.waiting import wait_until
 
 
 @pytest.fixture
@@ -72,7 +73,9 @@ def test_sync_write_moves_servos_and_is_recorded(bus) -> None:  # type: ignore[n
     emu, fd = bus
     ask(fd, instruction_packet(0xFE, WRITE, bytes((24, 1))), timeout_s=0.05)
     os.write(fd, sync_write_packet(30, 4, [(1, (1600).to_bytes(2, "little") + (100).to_bytes(2, "little"))]))
-    time.sleep(0.3)
+    # Sync writes get no answer: wait (at most the 0.3 s this test always gave) for the move.
+    wait_until(lambda: bool(emu.sync_writes) and emu.positions_ticks()[0] == 1600, 0.3,
+               lambda: f"servo 1 at 1600: {emu.positions_ticks()[0]}, writes {emu.sync_writes}")
     assert emu.sync_writes[-1].goal_ticks == {1: 1600} and emu.sync_writes[-1].speed_units == {1: 100}
     assert emu.positions_ticks()[0] == 1600  # 100 units = 778 ticks/s: there within 0.13 s
 
@@ -103,8 +106,8 @@ def test_the_vendor_sdk_talks_to_the_emulator() -> None:
             sync = sdk.GroupSyncWrite(port, ph, 30, 4)
             assert sync.addParam(2, bytes((0xB0, 0x08, 50, 0)))  # goal 2224, speed 50
             assert sync.txPacket() == sdk.COMM_SUCCESS
-            time.sleep(0.05)
-            assert ph.read2ByteTxRx(port, 2, 36)[0] == 2224
+            # No answer to a sync write: read until the servo is there (2 ticks, ~5 ms), at most 0.05 s.
+            wait_until(lambda: ph.read2ByteTxRx(port, 2, 36)[0] == 2224, 0.05, "servo 2 at 2224", every_s=0.005)
         finally:
             port.closePort()
 

@@ -12,6 +12,7 @@ import pytest
 
 from app.emulators.emg_outlet import Burst, SyntheticEmg, SyntheticEmgStream, run_outlet
 from app.inputs.emg import EmgCalibration, EmgDecoder, EmgDecoderConfig, EmgInput
+from tests.waiting import poll_until
 
 CAL = EmgCalibration((0.05,) * 3, (0.3,) * 3)
 
@@ -77,15 +78,19 @@ def test_lsl_outlet_to_inlet_round_trip() -> None:
         src = LslEmgSource(name=name, resolve_timeout_s=5.0)
         assert (src.n_channels, src.sample_rate_hz) == (3, 200.0)
         inp = EmgInput(src, EmgDecoder(CAL, EmgDecoderConfig(sample_rate_hz=200.0)))
-        signals = []
-        t_end = time.monotonic() + 1.5
-        while time.monotonic() < t_end:
-            time.sleep(1 / 30)
+        signals: list[float] = []
+
+        def held() -> bool:  # read at the control rate until the contraction has come through
+            time.sleep(1 / 30)  # the consumer's own 30 Hz pace against a real-time outlet
             signals.append(inp.act().signal)
+            return len(signals) >= 5 and max(signals[-5:]) < -0.5
+
+        # Site B (channel 1) contracts from 0.3 s on (for 5 s): a strong negative signal
+        # arrives and stays (five reads in a row).
+        reached = poll_until(held, 10.0, every_s=0.0)
         inp.close()
     finally:
         stop.set()
         outlet.join(timeout=2.0)
-    # Site B (channel 1) contracts from 0.3 s on: a strong negative signal arrives.
-    assert min(signals) < -0.5
-    assert signals[-1] < -0.5
+    assert reached, f"no held contraction within 10 s: {signals[-10:]}"
+    assert min(signals) < -0.5 and signals[-1] < -0.5
