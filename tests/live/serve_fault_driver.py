@@ -19,7 +19,8 @@ PART names what dies, and how:
 * ``hang-stop``: nothing dies, the arm's ``disconnect`` never returns (for signals);
 * ``none``: nothing.
 
-All but the ``*-start*`` parts are killed 0.3 s after ``/api/health`` first answers.
+All but the ``*-start*`` parts are killed once ``/api/health`` answers and the loop has
+made :data:`READY_STEPS` steps (the dashboard, if any, one update).
 LOG gets one line per event, times from ``time.monotonic()`` (CLOCK_MONOTONIC: the
 same clock in every process of the machine, so the test can time the exit):
 ``send <t> <max |command actually sent|>``, ``hold <t>``, ``kill <t>``.
@@ -36,6 +37,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+
+READY_STEPS = 9
+"""Steps the loop makes before a part is killed (0.3 s at 30 Hz: commands sent, rows recorded)."""
 
 
 class Killed(BaseException):
@@ -177,8 +182,16 @@ def main() -> int:
                         break
             except OSError:
                 pass
-            time.sleep(0.05)
-        time.sleep(0.3)
+            time.sleep(0.05)  # polling serve's health (a real process starting up)
+        # Running, not only answering: the loop has made READY_STEPS steps (0.3 s at 30 Hz)
+        # and the dashboard, when there is one, has updated once.
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            loop, dash = captured.get("loop"), captured.get("dashboard")
+            if (loop is not None and loop.snapshot.step >= READY_STEPS
+                    and (dash is None or dash.ticks > 0)):
+                break
+            time.sleep(0.01)  # polling the loop's snapshot (serve's own real-time threads)
         log("ready", time.monotonic())
         if part in ("none", "hang-stop") or part.startswith("viser-start"):
             return

@@ -49,6 +49,7 @@ from app.session.checkpoint import load_checkpoint
 from app.session.clock import SimClock
 from app.session.session import Session
 from app.tasks import load_task
+from tests.waiting import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = 30.0
@@ -174,7 +175,9 @@ def test_sigkill_loses_at_most_a_second_and_resume_restores_the_learner(tmp_path
     proc = _start(common, log1)
     try:
         _wait_healthy(base, proc, log1)
-        time.sleep(RUN_S)  # serve runs on the real clock: let it record and checkpoint for a while
+        # serve runs on the real clock: let it record and checkpoint for RUN_S worth of steps.
+        wait_until(lambda: int(_get_json(f"{base}/api/state")["step"]) >= RUN_S * RATE_HZ, 10 * RUN_S,
+                   lambda: f"serve reached no {RUN_S * RATE_HZ:g} steps: {log1.read_text()[-2000:]}", every_s=0.2)
         state = _freeze_when_consistent(proc, base, ck, rec)
         os.kill(proc.pid, signal.SIGKILL)
         assert proc.wait(timeout=10) == -signal.SIGKILL
@@ -218,7 +221,10 @@ def test_sigkill_loses_at_most_a_second_and_resume_restores_the_learner(tmp_path
     proc = _start([*common, "--resume"], log2)
     try:
         _wait_healthy(base, proc, log2)
-        time.sleep(2.0)
+        s0 = int(_get_json(f"{base}/api/state")["step"])  # the resumed serve runs 2 s worth of steps
+        wait_until(lambda: int(_get_json(f"{base}/api/state")["step"]) >= s0 + 2 * RATE_HZ, 30.0,
+                   lambda: f"the resumed serve made no {2 * RATE_HZ:g} steps: {log2.read_text()[-2000:]}",
+                   every_s=0.2)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=15) == 0, log2.read_text()
     finally:

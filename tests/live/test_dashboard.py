@@ -32,6 +32,7 @@ from app.live.loop import ControlLoop, LoopConfig
 from app.live.settings import apply_settings, read_settings
 from app.tasks import load_task
 from app.tasks.geometry import Polyline
+from tests.waiting import wait_until
 
 
 def _wait_for(cond: Callable[[], bool], timeout_s: float = 5.0) -> bool:
@@ -144,12 +145,24 @@ def test_a_pause_commits_the_typed_value(running: tuple[ControlLoop, Dashboard])
     assert read_settings(loop)["lambda"] == 0.75
 
 
-def test_widgets_follow_changes_made_elsewhere(running: tuple[ControlLoop, Dashboard]) -> None:
+def test_widgets_follow_changes_made_elsewhere(running: tuple[ControlLoop, Dashboard],
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
     loop, dash = running
+    syncs: list[float] = []
+    sync = dash.controls.sync
+
+    def counted(task_name: str) -> None:
+        sync(task_name)
+        syncs.append(time.monotonic())
+
+    monkeypatch.setattr(dash.controls, "sync", counted)
     apply_settings(loop, {"k": 0.3, "input_source": "api"})  # as the HTTP API would
     assert _wait_for(lambda: dash.controls.k.value == "0.3"
                      and dash.controls.input_source.value == "api", 3.0)
-    time.sleep(0.3)
+    n = len(syncs)
+    # Two more of the dashboard's sync passes (4 Hz, its own thread) after the widgets showed
+    # the change: had showing it applied anything back, it would be in the events by now.
+    wait_until(lambda: len(syncs) >= n + 2, 5.0, "two more dashboard sync passes")
     # Showing the loop's values applied nothing back: one settings change, the API's.
     assert [e.data for e in loop.session.events if e.kind == "settings"] == [{"k": 0.3, "input_source": "api"}]
 
