@@ -86,6 +86,40 @@ def set_running(loop: ControlLoop, running: bool) -> None:
     loop.call(lambda: loop.set_running(running))
 
 
+_TWO_FRAMES = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(true))))"
+
+
+def settle(system: System, page: object, frame_url: str | None = None) -> None:
+    """Before a screenshot of a still arm: the dashboard has sent its latest pose (two of its
+    own update ticks after this call) and the page (or its frame at ``frame_url``) has
+    painted it (two animation frames). Replaces a fixed pause of 1-2 s."""
+    n = system.dashboard.ticks
+    assert wait_for(lambda: system.dashboard.ticks >= n + 2, 5.0), "the dashboard stopped updating"
+    target = page
+    if frame_url is not None:
+        target = next((f for f in page.frames if f.url.startswith(frame_url)), None)  # type: ignore[attr-defined]
+        assert target is not None, [f.url for f in page.frames]  # type: ignore[attr-defined]
+    target.evaluate(_TWO_FRAMES)  # type: ignore[attr-defined]
+
+
+def count_syncs(system: System, monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The times of the dashboard's settings sync passes (4 Hz, its own thread) from now on."""
+    syncs: list[float] = []
+    sync = system.dashboard.controls.sync
+
+    def counted(task_name: str) -> None:
+        sync(task_name)
+        syncs.append(time.monotonic())
+
+    monkeypatch.setattr(system.dashboard.controls, "sync", counted)
+    return syncs
+
+
+def holding(system: System) -> bool:
+    """The loop commands no joint (the user's input reached it as zero)."""
+    return not any(system.loop.snapshot.command_rad_s)
+
+
 @dataclass
 class System:
     loop: ControlLoop
@@ -180,7 +214,7 @@ def retype(inp: object, text: str, *, enter: bool, key_delay_ms: float = 100) ->
     inp.press("Backspace")  # type: ignore[attr-defined]
     inp.press_sequentially(text, delay=key_delay_ms)  # type: ignore[attr-defined]
     if enter:
-        time.sleep(key_delay_ms / 1e3)
+        time.sleep(key_delay_ms / 1e3)  # a person's pause before Enter: part of the typing under test
         inp.press("Enter")  # type: ignore[attr-defined]
 
 
@@ -200,13 +234,24 @@ class TestDashboard:
         # The 3-D view lies between the plots (docked left, 390 px) and the controls (right,
         # 350 px); look at its centre, away from the "software WebGL" toast at the top left.
         clip = {"x": 430, "y": 200, "width": 460, "height": 480}
-        time.sleep(1.0)
-        with_arm = _png(page.screenshot(clip=clip))  # type: ignore[attr-defined]
+        shot = lambda: _png(page.screenshot(clip=clip))  # type: ignore[attr-defined]  # noqa: E731
+        settle(system, page)
+        # The arm's meshes may still be loading (this was a fixed 1 s pause): wait for a shot
+        # with coloured pixels, the last assertion below.
+        shots = [shot()]
+
+        def arm_drawn() -> bool:
+            if ((shots[-1].max(axis=2) - shots[-1].min(axis=2)) > 60).mean() > 0.005:
+                return True
+            shots.append(shot())
+            return False
+
+        wait_for(arm_drawn, 15.0, 0.2)
+        with_arm = shots[-1]
         page.screenshot(path=str(system.shots / "dashboard.png"))  # type: ignore[attr-defined]
         scene = system.dashboard.scene
         scene.arm.vurdf.show_visual = False
         scene.ghost.vurdf.show_visual = False
-        shot = lambda: _png(page.screenshot(clip=clip))  # type: ignore[attr-defined]  # noqa: E731
         try:
             assert wait_for(lambda: np.abs(shot() - with_arm).max() > 60, 15.0, 0.5)
             without = shot()
@@ -221,7 +266,8 @@ class TestDashboard:
         assert (sat > 60).mean() > 0.005
 
 
-    def test_typed_settings_land_exactly_as_typed(self, system: System, dashboard_page: object) -> None:
+    def test_typed_settings_land_exactly_as_typed(self, system: System, dashboard_page: object,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
         """Every numeric setting, typed key by key as a person types (100 ms a key): committed
         by Enter or by a pause, the loop gets exactly the typed number."""
         page = dashboard_page
@@ -253,7 +299,10 @@ class TestDashboard:
                 assert reason in marker.text_content()
                 assert read_settings(system.loop)["k"] == 0.1
                 assert [e for e in system.loop.session.events[n_events:] if e.kind == "settings"] == []
-                time.sleep(1.0)  # the dashboard's sync leaves a refused field alone
+                # The dashboard's sync leaves a refused field alone: two of its passes later
+                # (4 Hz, its own thread) the typed text is still there.
+                syncs = count_syncs(system, monkeypatch)
+                assert wait_for(lambda: len(syncs) >= 2, 5.0), "the dashboard's sync stopped"
                 assert inp.input_value() == text
         finally:
             more.click()
@@ -275,7 +324,7 @@ class TestDashboard:
         assert wait_for(lambda: page.evaluate(count_points) >= 3, 15.0, 0.5)  # type: ignore[attr-defined]
         assert page.locator(".uplot canvas").count() >= 3  # type: ignore[attr-defined]
         set_running(system.loop, False)
-        time.sleep(1.5)
+        settle(system, page)
         page.screenshot(path=str(system.shots / "dashboard_learning.png"))  # type: ignore[attr-defined]
         page.get_by_role("tab", name="Joint space").click()  # type: ignore[attr-defined]
 
@@ -334,21 +383,24 @@ class TestInputPage:
         assert wait_for(lambda: read_settings(system.loop)["input_source"] == "browser", 5.0)
         page.get_by_role("button", name="This browser is driving").wait_for(timeout=5000)  # type: ignore[attr-defined]
         set_running(system.loop, True)
-        time.sleep(0.3)  # the arm holds: no input yet
+        step0 = system.loop.snapshot.step
+        assert wait_for(lambda: system.loop.snapshot.running and system.loop.snapshot.step >= step0 + 3, 5.0), \
+            _why_still(system)  # running, and holding: no input yet
         i, before = _attended(system)
         hi = system.loop.session.task.hi_rad[i]
         key, sign = ("ArrowUp", +1.0) if before < hi - 0.1 else ("ArrowDown", -1.0)
         page.locator("#pad").click()  # type: ignore[attr-defined]
         page.keyboard.down(key)  # type: ignore[attr-defined]
-        time.sleep(1.0)
+        # Held for at most 1 s (real time: the page's key repeat and input rate), until it moved.
+        wait_for(lambda: sign * (_attended(system)[1] - before) > 0.03, 1.0)
         page.keyboard.up(key)  # type: ignore[attr-defined]
-        time.sleep(0.3)
+        assert wait_for(lambda: holding(system), 3.0), _why_still(system)  # the release reached the loop
         j, after = _attended(system)
         assert j == i
         assert sign * (after - before) > 0.03, f"{key} for 1 s moved joint {i} from {before:.3f} to {after:.3f}"
         # Released: the arm holds.
         still = _attended(system)[1]
-        time.sleep(0.5)
+        time.sleep(0.5)  # an absence over real time: nothing moves for 0.5 s
         assert abs(_attended(system)[1] - still) < 1e-3
 
 
@@ -362,9 +414,9 @@ class TestInputPage:
         page.keyboard.down(key)  # type: ignore[attr-defined]
         assert wait_for(lambda: abs(_attended(system)[1] - before) > 0.01, 3.0), _why_still(system)
         page.evaluate("window.dispatchEvent(new Event('blur'))")  # type: ignore[attr-defined]
-        time.sleep(0.4)
+        assert wait_for(lambda: holding(system), 3.0), _why_still(system)  # the blur reached the loop
         held = _attended(system)[1]
-        time.sleep(0.6)
+        time.sleep(0.6)  # an absence over real time: with the key still down, nothing moves for 0.6 s
         page.keyboard.up(key)  # type: ignore[attr-defined]
         assert abs(_attended(system)[1] - held) < 2e-3, "the arm kept moving after the page lost focus"
 
@@ -383,25 +435,7 @@ class TestInputPage:
         page.screenshot(path=str(system.shots / "input_pad.png"))  # type: ignore[attr-defined]
 
 
-def test_input_page_embeds_the_dashboard(system: System, browser: object) -> None:
-    # Wide enough for the side-by-side layout (narrower windows stack the pad below).
-    context = browser.new_context(viewport={"width": 1600, "height": 1000})  # type: ignore[attr-defined]
-    try:
-        page = context.new_page()
-        n_clients = len(system.dashboard.server.get_clients())
-        page.goto(f"{system.api_url}/")  # redirects to /static/index.html
-        frame = page.locator("#dashboard")
-        assert wait_for(lambda: frame.get_attribute("src") == system.dashboard_url, 10.0)
-        assert wait_for(lambda: len(system.dashboard.server.get_clients()) > n_clients, 20.0)
-        page.frame_locator("#dashboard").get_by_text("DPCC gain k", exact=True).wait_for(timeout=20_000)
-        time.sleep(2.0)
-        page.locator("#pad").click()
-        page.screenshot(path=str(system.shots / "input_page.png"))
-    finally:
-        context.close()
-
-
-# -- the input page: fault reset, the fold ------------------------------------------------------
+# -- the input page: fault reset ------------------------------------------------------
 
 
 def test_input_page_fault_banner_explains_and_resets(system: System, browser: object) -> None:
@@ -426,23 +460,55 @@ def test_input_page_fault_banner_explains_and_resets(system: System, browser: ob
         context.close()
 
 
-def test_drive_button_is_above_the_fold_at_1366x768(system: System, browser: object) -> None:
+@dataclass
+class EmbeddedPage:
+    page: object
+    clients_before: int
+    """viser's clients before the page opened (its iframe adds one)."""
+
+
+@pytest.fixture(scope="class")
+def embedded_page(system: System, browser: object) -> Iterator[EmbeddedPage]:
+    """The input page with the dashboard in its iframe, opened once for the tests that look
+    at it (each loads a software-rendered 3-D view: about 10 s). At 1366x768, a laptop."""
     context = browser.new_context(viewport={"width": 1366, "height": 768})  # type: ignore[attr-defined]
     try:
         page = context.new_page()
-        page.goto(f"{system.api_url}/")
+        n_clients = len(system.dashboard.server.get_clients())
+        page.goto(f"{system.api_url}/")  # redirects to /static/index.html
         page.locator("#conn-state.up").wait_for(timeout=10_000)
-        button = page.locator("#use-browser")
+        yield EmbeddedPage(page, n_clients)
+    finally:
+        context.close()
+
+
+class TestEmbeddedDashboard:
+    """The input page beside its dashboard iframe: layout at 1366x768 and 1600x1000."""
+
+    def test_drive_button_is_above_the_fold_at_1366x768(self, system: System, embedded_page: EmbeddedPage) -> None:
+        page = embedded_page.page
+        page.set_viewport_size({"width": 1366, "height": 768})  # type: ignore[attr-defined]
+        button = page.locator("#use-browser")  # type: ignore[attr-defined]
         box = button.bounding_box()
         assert box is not None and box["y"] + box["height"] <= 768, box
         # One status: beside the dashboard the page shows no second readout.
-        assert page.locator("#readout").is_hidden()
-        page.frame_locator("#dashboard").get_by_text("DPCC gain k", exact=True).wait_for(timeout=30_000)
+        assert page.locator("#readout").is_hidden()  # type: ignore[attr-defined]
+        page.frame_locator("#dashboard").get_by_text("DPCC gain k", exact=True).wait_for(timeout=30_000)  # type: ignore[attr-defined]
         set_running(system.loop, False)
-        time.sleep(2.0)
-        page.screenshot(path=str(system.shots / "input_page_1366x768.png"))
-    finally:
-        context.close()
+        settle(system, page, system.dashboard_url)
+        page.screenshot(path=str(system.shots / "input_page_1366x768.png"))  # type: ignore[attr-defined]
+
+    def test_input_page_embeds_the_dashboard(self, system: System, embedded_page: EmbeddedPage) -> None:
+        page = embedded_page.page
+        # Wide enough for the side-by-side layout (narrower windows stack the pad below).
+        page.set_viewport_size({"width": 1600, "height": 1000})  # type: ignore[attr-defined]
+        frame = page.locator("#dashboard")  # type: ignore[attr-defined]
+        assert wait_for(lambda: frame.get_attribute("src") == system.dashboard_url, 10.0)
+        assert wait_for(lambda: len(system.dashboard.server.get_clients()) > embedded_page.clients_before, 20.0)
+        page.frame_locator("#dashboard").get_by_text("DPCC gain k", exact=True).wait_for(timeout=20_000)  # type: ignore[attr-defined]
+        settle(system, page, system.dashboard_url)
+        page.locator("#pad").click()  # type: ignore[attr-defined]
+        page.screenshot(path=str(system.shots / "input_page.png"))  # type: ignore[attr-defined]
 
 
 # -- a clinician's session, end to end ----------------------------------------------------------
@@ -496,7 +562,7 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
         reset.wait_for(state="visible", timeout=10_000)
         page.get_by_text("press Reset fault", exact=False).first.wait_for(timeout=10_000)
         set_running(loop, False)
-        time.sleep(1.0)
+        settle(system, page)
         page.screenshot(path=str(system.shots / "dashboard_fault.png"))
         set_running(loop, True)
         reset.click()
