@@ -16,12 +16,12 @@ from app.arms.base import BACKENDS, BackendError, make_backend
 from app.arms.brachioplexus import BrachIOplexusArm
 from app.arms.config import load_arm_config
 from app.arms.protocol_bento import ServoState, encode_state
+from app.control.controller import UserInput
 from app.emulators.brachioplexus_emulator import BrachIOplexusEmulator, free_udp_port
 from app.emulators.harness import commanded_path
 from app.session.clock import RealClock
 from app.session.session import Session
 from app.tasks import load_task
-from app.control.controller import UserInput
 from tests.waiting import wait_until
 
 CFG = load_arm_config("bento_arm")

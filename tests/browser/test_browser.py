@@ -42,6 +42,7 @@ from app.live.dashboard import Dashboard  # noqa: E402
 from app.live.loop import ControlLoop, LoopConfig  # noqa: E402
 from app.live.session_service import stop_session  # noqa: E402
 from app.live.settings import apply_settings, read_settings  # noqa: E402
+from tests.waiting import poll_until  # noqa: E402
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -74,12 +75,7 @@ E2E_CLOCK_RATE = 3.0
 
 
 def wait_for(cond: Callable[[], bool], timeout_s: float = 10.0, every_s: float = 0.05) -> bool:
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        if cond():
-            return True
-        time.sleep(every_s)
-    return cond()
+    return poll_until(cond, timeout_s, every_s)
 
 
 def set_running(loop: ControlLoop, running: bool) -> None:

@@ -32,16 +32,11 @@ from app.live.loop import ControlLoop, LoopConfig
 from app.live.settings import apply_settings, read_settings
 from app.tasks import load_task
 from app.tasks.geometry import Polyline
-from tests.waiting import wait_until
+from tests.waiting import poll_until, wait_until
 
 
 def _wait_for(cond: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return cond()
+    return poll_until(cond, timeout_s, 0.02)
 
 
 @pytest.fixture

@@ -7,19 +7,14 @@ from __future__ import annotations
 
 import io
 import threading
-import time
 from collections.abc import Callable
 
 from app.live.supervisor import Supervisor, thread_alive
+from tests.waiting import poll_until
 
 
 def _until(predicate: Callable[[], bool], timeout_s: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
+    return poll_until(predicate, timeout_s)
 
 
 def _supervisor(**kw: object) -> tuple[Supervisor, list[int], io.StringIO]:

@@ -88,7 +88,7 @@ def idle_cores(sample_s: float = 1.0) -> float:
 
     try:
         i0, t0 = read()
-        time.sleep(sample_s)
+        time.sleep(sample_s)  # the CPU counters over sample_s of real time: a measurement, not a wait
         i1, t1 = read()
     except (OSError, ValueError, IndexError):
         return float("inf")

@@ -23,6 +23,7 @@ from websockets.typing import Subprotocol
 
 from app.live.auth_throttle import AccessStats
 from app.live.viser_guard import guard_stats, harden_viser
+from tests.waiting import poll_until
 
 SUBPROTOCOL = Subprotocol(f"viser-v{viser.__version__}")
 TOKEN = "t" * 20 + "-viser-guard-test"
@@ -110,12 +111,7 @@ def _drained_close_code(ws: ClientConnection, timeout_s: float = 5.0) -> int | N
 
 
 def _wait(predicate: Any, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return bool(predicate())
+    return poll_until(predicate, timeout_s, 0.02)
 
 
 def test_without_the_guard_a_client_can_open_a_tunnel(server: viser.ViserServer,
