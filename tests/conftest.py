@@ -51,7 +51,9 @@ def pytest_cmdline_main(config: pytest.Config) -> None:
     """The whole suite (no files or ids named) runs on :data:`XDIST_WORKERS` xdist workers
     unless ``-n`` was given, xdist is not loaded (``-p no:xdist``), this is a worker, or a
     debugger or a listing wants one process (``--pdb``, ``--collect-only``). Named files
-    run in one process (starting workers costs seconds) unless ``-n`` says otherwise."""
+    run in one process (starting workers costs seconds) unless ``-n`` says otherwise.
+    With ``-n N`` (N > 0) the groups and order are the same as by default (``--dist
+    loadgroup`` unless another ``--dist`` is given, never reordered by group size)."""
     if not config.pluginmanager.hasplugin("xdist"):
         return
     if hasattr(config, "workerinput"):
@@ -61,16 +63,23 @@ def pytest_cmdline_main(config: pytest.Config) -> None:
             config.option.dist = "loadgroup"
             config.option.loadgroup = True
         return
-    if config.args_source == pytest.Config.ArgsSource.ARGS:
-        return
-    if config.getoption("numprocesses", None) is not None or config.getoption("dist", "no") != "no":
-        return
     if config.getoption("usepdb", False) or config.getoption("collectonly", False):
         return
-    config.option.numprocesses = XDIST_WORKERS
-    config.option.dist = "loadgroup"
+    workers = config.getoption("numprocesses", None)
+    if workers is None:
+        if config.args_source == pytest.Config.ArgsSource.ARGS or config.getoption("dist", "no") != "no":
+            return
+        config.option.numprocesses = XDIST_WORKERS
+    elif workers == 0:
+        return
+    # With -n N as well: the groups, and the order the workers sort (exclusive tests first).
+    # xdist's own default would reorder the queue by group size, which put the exclusive
+    # load test behind tests that wait for it (each waited EXCLUSIVE_WAIT_S).
+    if config.getoption("dist", "no") == "no":
+        config.option.dist = "loadgroup"
     config.option.loadscopereorder = False
-    os.environ[_LOADGROUP_ENV] = "1"  # for the workers (they inherit the environment)
+    if config.option.dist == "loadgroup":
+        os.environ[_LOADGROUP_ENV] = "1"  # for the workers (they inherit the environment)
 
 
 def pytest_configure(config: pytest.Config) -> None:
