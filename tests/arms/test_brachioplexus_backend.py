@@ -107,9 +107,9 @@ def test_bad_packets_are_dropped_and_counted_and_the_state_stays_good(rig) -> No
     bad_checksum[-1] ^= 0x55
     unknown = encode_state([*crazy, ServoState(9, 4000, 0, 0, 35, 0)])
     emu.set_silent(True)  # only the injected packets now
-    # Every state packet sent before the silence has reached the backend's reader thread.
-    wait_until(lambda: arm.stats.get("rx_packets", 0) >= emu.stats["states_sent"], 1.0,
-               lambda: f"backend received {arm.stats} of the emulator's {emu.stats}")
+    # A state packet sent just before the silence may still be on its way (real UDP; no count
+    # to wait for: packets sent before the backend's socket was bound never arrive).
+    time.sleep(0.03)
     before = arm.stats
     for p in (b"\xff\xff", b"\x00\x00" + bytes(encode_state(crazy))[2:], bytes(bad_checksum),
               encode_state(crazy) + b"\x00", unknown):
