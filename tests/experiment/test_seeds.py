@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from app.experiment.seeds import parse_seeds
@@ -46,10 +48,23 @@ def test_bad_input_is_refused_with_the_reason(text: str, reason: str, bare: str)
     assert str(err.value).startswith("--sweep-seeds")
 
 
-def test_compare_cli_reads_a_bare_number_as_a_count(capsys: pytest.CaptureFixture[str]) -> None:
+def test_compare_cli_reads_a_bare_number_as_a_count(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
     """``python -m app compare --seeds N`` is documented as seeds 0..N-1; a bad value exits 2
     with the parser's reason and runs nothing."""
+    import app.experiment.compare as compare_module
     from app.cli import main
 
-    assert main(["compare", "--task", "maze", "--seeds", "3-1"]) == 2
+    class Ran(Exception):
+        pass
+
+    def compare(cfg: object) -> None:
+        raise Ran(getattr(cfg, "seeds"))
+
+    monkeypatch.setattr(compare_module, "compare", compare)
+    for text, seeds in (("3", (0, 1, 2)), ("1,3,5", (1, 3, 5)), ("2-4", (2, 3, 4))):
+        with pytest.raises(Ran) as ran:
+            main(["compare", "--task", "maze", "--seeds", text, "--out", str(tmp_path)])
+        assert ran.value.args[0] == seeds
+    assert main(["compare", "--task", "maze", "--seeds", "3-1", "--out", str(tmp_path)]) == 2
     assert "runs backwards" in capsys.readouterr().err
