@@ -20,18 +20,23 @@ class _Clock:
         return self.t
 
 
-def test_emg_source_moves_the_attended_joint_and_toggles(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def _emg_loop(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, gen: SyntheticEmg) -> tuple[ControlLoop, _Clock]:
+    """A loop on a test clock with EMG as its input: ``gen``'s samples through the paper's chain."""
     clock = _Clock()
-    # Site A contracts from 0.5 s to 1.5 s (positive signal), the toggle site at 2 s.
-    gen = SyntheticEmg(3, 200.0, bursts=[Burst(0, 0.5, 1.0, 0.5), Burst(2, 2.0, 0.3, 0.6)], seed=1)
     stream = SyntheticEmgStream(gen, clock=clock.now)
-    cal = EmgCalibration(s_min=(0.05, 0.05, 0.05), s_max=(0.35, 0.35, 0.35))
-    cal.save(tmp_path / "cal.json")
+    EmgCalibration(s_min=(0.05, 0.05, 0.05), s_max=(0.35, 0.35, 0.35)).save(tmp_path / "cal.json")
     monkeypatch.setattr(ControlLoop, "_make_emg", staticmethod(
         lambda cfg: EmgInput(stream, EmgDecoder(EmgCalibration.load(cfg.emg_calibration), EmgDecoderConfig()),
                              clock=clock.now)))
     loop = ControlLoop(LoopConfig(task="waypoints", input_source="emg", emg_calibration=tmp_path / "cal.json"),
                        clock=clock, sleep=lambda s: None)
+    return loop, clock
+
+
+def test_emg_source_moves_the_attended_joint_and_toggles(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Site A contracts from 0.5 s to 1.5 s (positive signal), the toggle site at 2 s.
+    gen = SyntheticEmg(3, 200.0, bursts=[Burst(0, 0.5, 1.0, 0.5), Burst(2, 2.0, 0.3, 0.6)], seed=1)
+    loop, clock = _emg_loop(tmp_path, monkeypatch, gen)
     j = loop.session.state.attended
     q0 = loop.session.angles[j]
     recs = []
@@ -99,16 +104,8 @@ def test_a_refused_patch_leaves_the_emg_decoder_alone(tmp_path: Path, monkeypatc
     check that can refuse the PATCH (21e8b3d: it ran before the learner's own step-size check,
     so a refused change of ``alpha`` together with ``input_source=emg`` reset a decoder the
     user was driving with)."""
-    clock = _Clock()
     gen = SyntheticEmg(3, 200.0, bursts=[Burst(0, 0.2, 2.0, 0.5)], seed=3)  # site A held from 0.2 s
-    stream = SyntheticEmgStream(gen, clock=clock.now)
-    cal = EmgCalibration(s_min=(0.05, 0.05, 0.05), s_max=(0.35, 0.35, 0.35))
-    cal.save(tmp_path / "cal.json")
-    monkeypatch.setattr(ControlLoop, "_make_emg", staticmethod(
-        lambda cfg: EmgInput(stream, EmgDecoder(EmgCalibration.load(cfg.emg_calibration), EmgDecoderConfig()),
-                             clock=clock.now)))
-    loop = ControlLoop(LoopConfig(task="waypoints", input_source="emg", emg_calibration=tmp_path / "cal.json"),
-                       clock=clock, sleep=lambda s: None)
+    loop, clock = _emg_loop(tmp_path, monkeypatch, gen)
     try:
         for _ in range(30):  # 1 s: the decoder has taken samples and site A's level is up
             loop.tick()
