@@ -70,6 +70,10 @@ class SimulatedArm(ArmBackend):
         self.velocity_rad_s = np.zeros(n)
         self._moving = False
         """Some joint has a nonzero velocity (else the angles stay as they are)."""
+        self._v_f: list[float] = [0.0] * n
+        """``velocity_rad_s`` as plain floats."""
+        self._lo_f: list[float] = self.lo.tolist()
+        self._hi_f: list[float] = self.hi.tolist()
         self.latency_s = float(latency_s)
         self.noise_std_rad = float(noise_std_rad)
         self.rng = np.random.default_rng(seed)
@@ -115,8 +119,20 @@ class SimulatedArm(ArmBackend):
         dt = t - self._t
         if dt > 0:
             if self._moving:  # at rest (often: one joint at a time moves, many steps none) nothing moves
-                q = self.angles_rad + self.velocity_rad_s * dt
-                self.angles_rad = np.minimum(np.maximum(q, self.lo), self.hi)
+                # Only the joints with a nonzero velocity move (most steps one): on plain floats,
+                # the operations of ``min(max(q + v dt, lo), hi)`` on the arrays, joint by joint.
+                q = self.angles_rad.copy()
+                lo_f, hi_f = self._lo_f, self._hi_f
+                for j, v_j in enumerate(self._v_f):
+                    if v_j != 0.0:
+                        x = q[j].item() + v_j * dt
+                        hi = hi_f[j]
+                        if x > hi:
+                            x = hi
+                        elif x < lo_f[j]:
+                            x = lo_f[j]
+                        q[j] = x
+                self.angles_rad = q
             self._t = t
 
     def _advance(self) -> None:
@@ -131,9 +147,11 @@ class SimulatedArm(ArmBackend):
             t_act, v, moving = pending.popleft()
             self._integrate_to(t_act)
             self.velocity_rad_s, self._moving = v, moving
+            self._v_f = v.tolist()
         if self.watchdog_s is not None and self._moving and now > self._last_send_t + self.watchdog_s:
             self._integrate_to(max(self._last_send_t + self.watchdog_s, self._t))
             self.velocity_rad_s, self._moving = np.zeros(self.config.n_joints), False
+            self._v_f = [0.0] * self._n
             pending.clear()
         if now > self._t:
             self._integrate_to(now)
@@ -172,10 +190,12 @@ class SimulatedArm(ArmBackend):
             raise ValueError(f"expected {self._n} velocities, got shape {v_in.shape}")
         # Non-finite -> 0, then capped to [-cap, cap]; on plain floats (a handful of joints).
         # (NaN fails both sides of the range test.)
+        v_f = v_in.tolist()
         out = [x if -c <= x <= c else (0.0 if not math.isfinite(x) else (c if x > 0.0 else -c))
-               for x, c in zip(v_in.tolist(), self._cap_f, strict=True)]
+               for x, c in zip(v_f, self._cap_f, strict=True)]
         moving = any(out)
-        v = np.array(out)
+        # Nothing capped (the usual case after the safety filter): a copy is cheaper than a new array.
+        v = v_in.copy() if out == v_f else np.array(out)
         sent = v
         for name in self.faults:
             if name.startswith("stuck:"):
@@ -189,10 +209,12 @@ class SimulatedArm(ArmBackend):
             self._pending.append((self._t + latency, v, moving))
         else:
             self.velocity_rad_s, self._moving = v, moving
+            self._v_f = out if v is sent else v.tolist()
         return sent
 
     def disconnect(self) -> None:
         self.velocity_rad_s, self._moving = np.zeros(self.config.n_joints), False
+        self._v_f = [0.0] * self._n
         self._pending.clear()
         self.connected = False
 
