@@ -112,13 +112,20 @@ def control_step(
         new = ControllerState((state.attended + 1) % n, t_s, state.toggles + 1)
         return np.zeros(n), new, StepInfo(True, False, False, 0.0)
 
-    u = user_signal(user, settings)
+    # user_signal and automation_open, inlined (the per-step path; the same operations).
+    u = float(user.signal)
+    if not math.isfinite(u):
+        u = 0.0
+    u = 1.0 if u > 1.0 else (-1.0 if u < -1.0 else u)
+    if abs(u) <= settings.deadband:
+        u = 0.0
     moving = u != 0.0
     att = state.attended
-    engaged = automation_open(moving, state, settings, t_s, n)
-    if not engaged:
+    if not (moving and settings.mode == "dpcc" and n > 1
+            and t_s - state.last_toggle_s >= settings.hold_after_toggle_s - 1e-9):
         v = np.zeros(n)
-        v[att] = u * settings.user_speed_rad_s
+        if moving:
+            v[att] = u * settings.user_speed_rad_s
         return v, state, StepInfo(False, moving, False, u)
     # Eq. 1 for every joint, capped, the attended one driven by the user. (On plain
     # floats: the same operations as dpcc_velocity and np.clip for a handful of joints.)

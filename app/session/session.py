@@ -297,17 +297,21 @@ class Session:
         learn = self._learn
         if learn.td is not self.td or learn.features is not self.features:  # swapped (a benchmark's Horde)
             learn = self._learn = AngleStep(self.features, self.td)
-        active, pred = learn(q, self._prev_active, self._one_minus_gamma, learning)
-        self.assist.learn(self._prev_active, active, q, learning)
+        prev_active = self._prev_active
+        active, pred = learn(q, prev_active, self._one_minus_gamma, learning)
+        assist = self.assist
+        if assist.learner is not None:  # (nothing to learn for the paper's DPCC)
+            assist.learn(prev_active, active, q, learning)
         switching = self.switching
         reorders = switching.reorders
         if reorders:
-            switching.learn(self._prev_active, active, learning)
+            switching.learn(prev_active, active, learning)
         self._prev_active = active
         self.prediction = pred
 
         task = self.task
-        task.phase = self.control.mode
+        control = self.control
+        task.phase = control.mode
         events = task.update(t, self.scoring(reading, q))
         if events:
             for ev in events:
@@ -317,15 +321,18 @@ class Session:
             self._latch(t, self.fault, i)
             return self._record(i, t, user, q, zeros, zeros, False)
 
-        left = self.state.attended
-        v, self.state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
+        state = self.state
+        left = state.attended
+        v, state, info = assist.control(q, pred, self._one_minus_gamma, user, state, control, t)
+        self.state = state
+        toggled = info.toggled
         if reorders:
-            if info.toggled:
-                self.state = replace(self.state, attended=switching.on_toggle(left))
-            switching.after_step(self.state.attended, info.user_moving, info.toggled)
-        if info.toggled:
+            if toggled:
+                self.state = state = replace(state, attended=switching.on_toggle(left))
+            switching.after_step(state.attended, info.user_moving, toggled)
+        if toggled:
             task.on_toggle(t)
-            self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))
+            self.events.append(SessionEvent("toggle", t, i, self.joints[state.attended]))
         elif info.user_moving and task.switch_since_s is not None:
             task.on_move(t)
         # The whole arm's command as plain floats: zero for the joints not controlled.
@@ -348,7 +355,7 @@ class Session:
             self._track_prev = (q_all, reading.time_s, sent, before, self.clock.now())
         # self._record(...), inlined: this is every step's return.
         self.last = rec = StepRecord(
-            i, t, self.control.mode, self.state.attended, float(user.signal), bool(user.toggle), q, pred,
+            i, t, control.mode, state.attended, float(user.signal), bool(user.toggle), q, pred,
             sent[ix], v, info.dpcc_engaged, self.td.delta, len(task.circuits), self.fault)
         return rec
 
