@@ -184,23 +184,26 @@ def run_circuits(run: Run, until: int, *, progress: Callable[[int], None] | None
     append = run.records.append
     if done >= cfg.train_circuits and session.control.mode != "dpcc":
         session.set_control(session.control.replace(mode="dpcc"))
+    # Bound methods and the stall limit looked up once (the loop runs ~80,000 times a session).
+    act, step, now, advance, scoring = user.act, session.step, clock.now, clock.advance, session.scoring
+    limit_s = cfg.max_circuit_s + (30.0 if done == 0 else 0.0)
     while done < until:
-        attended = session.state.attended
         # The person looks at the arm itself, not at its sensor: the angles the task
         # was scored on (the truth on the simulator).
-        seen = session.scoring.last
-        inp = user.act(clock.now(), session.angles if seen is None else seen, attended)
-        append(session.step(inp))
-        clock.advance(dt)
+        seen = scoring.last
+        t = now()
+        append(step(act(t, session.angles if seen is None else seen, session.state.attended)))
+        advance(dt)
         n = len(task.circuits)
         if n != done:
             done = n
-            last_progress_s = clock.now()
+            last_progress_s = now()
+            limit_s = cfg.max_circuit_s + (30.0 if done == 0 else 0.0)
             if done == cfg.train_circuits and session.control.mode != "dpcc":
                 session.set_control(session.control.replace(mode="dpcc"))
             if progress is not None:
                 progress(done)
-        elif clock.now() - last_progress_s > cfg.max_circuit_s + (30.0 if done == 0 else 0.0):
+        elif now() - last_progress_s > limit_s:
             return False
     return True
 

@@ -27,6 +27,9 @@ class Polyline:
         self._d2 = [tuple(map(float, r[:2])) for r in self.d]
         self._len2 = self.seg_len.tolist()
         self._cum2 = self.cum[:-1].tolist()
+        # Per segment (ax, ay, dx, dy, L * L) as plain floats, for distance_point.
+        self._segs2 = [(ax, ay, dx, dy, L * L)
+                       for (ax, ay), (dx, dy), L in zip(self._a2, self._d2, self._len2, strict=True)]
 
     def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance to the path and arc length of the closest point, for points ``x`` (m, dim)."""
@@ -54,6 +57,20 @@ class Polyline:
                 best_d2 = d2
                 best_s = c + t * L
         return best_d2**0.5, best_s
+
+    def distance_point(self, x: float, y: float) -> float:
+        """The distance of :meth:`project_point` alone (the task's per-step wall test):
+        the same operations, without the arc length."""
+        best_d2 = float("inf")
+        for ax, ay, dx, dy, L2 in self._segs2:
+            t = ((x - ax) * dx + (y - ay) * dy) / L2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            ex = x - (ax + t * dx)
+            ey = y - (ay + t * dy)
+            d2 = ex * ex + ey * ey
+            if d2 < best_d2:
+                best_d2 = d2
+        return best_d2**0.5
 
 
 class DistanceField:

@@ -83,7 +83,7 @@ class MazeTask(Task):
         events: list[TaskEvent] = []
         if self._planar:
             x, y = angles_rad.tolist()[:2]
-            dist = self.centerline.project_point(x, y)[0]
+            dist = self.centerline.distance_point(x, y)
         else:
             dist = float(self.centerline.project(angles_rad)[0][0])
         if not self.touching and dist > self.half_width_rad:
