@@ -39,6 +39,7 @@ __all__ = ["SimulatedArm", "FAULTS"]
 
 FAULTS: tuple[str, ...] = ("disconnect", "stuck:<joint>", "nan", "noise", "latency", "stale", "out_of_range")
 _SPIKE_LATENCY_S = 0.5
+_new_tuple = tuple.__new__
 _FAULT_NOISE_RAD = 0.05
 
 
@@ -178,8 +179,9 @@ class SimulatedArm(ArmBackend):
             if "out_of_range" in self.faults:
                 q[0] = self.hi[0] + 0.2
         true_q = self.angles_rad.copy()
-        return ArmReading(q.copy() if q is not self.angles_rad else true_q, self.velocity_rad_s.copy(), self._t,
-                          None, true_q)
+        # (tuple.__new__: the NamedTuple without its generated __new__'s Python frame.)
+        return _new_tuple(ArmReading, (q.copy() if q is not self.angles_rad else true_q,
+                                       self.velocity_rad_s.copy(), self._t, None, true_q))
 
     def send(self, velocity_rad_s: np.ndarray) -> np.ndarray:
         if not self.connected or "disconnect" in self.faults:

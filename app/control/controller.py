@@ -48,6 +48,10 @@ class ControllerState:
     toggles: int = 0
 
 
+_new_tuple = tuple.__new__
+"""A NamedTuple built without its generated ``__new__``'s Python frame (per-step records)."""
+
+
 class StepInfo(NamedTuple):
     toggled: bool
     """A toggle was applied this step (attention moved)."""
@@ -126,7 +130,7 @@ def control_step(
         v = np.zeros(n)
         if moving:
             v[att] = u * settings.user_speed_rad_s
-        return v, state, StepInfo(False, moving, False, u)
+        return v, state, _new_tuple(StepInfo, (False, moving, False, u))
     # Eq. 1 for every joint, capped, the attended one driven by the user. (On plain
     # floats: the same operations as dpcc_velocity and np.clip for a handful of joints.)
     rk = settings.rate_hz * settings.k
@@ -135,4 +139,4 @@ def control_step(
     auto = [cap if (x := (p - q) * rk) > cap else (neg if x < neg else x)
             for p, q in zip(prediction_rad.tolist(), angles_rad.tolist(), strict=True)]
     auto[att] = u * settings.user_speed_rad_s
-    return np.array(auto), state, StepInfo(False, moving, True, u)
+    return np.array(auto), state, _new_tuple(StepInfo, (False, moving, True, u))

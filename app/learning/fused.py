@@ -83,6 +83,7 @@ class AngleStep:
             self._targs = (td._m, td._vec, td._ints, td._marks)
             self._n_out = td.n_gvfs
             self._n_buf = features.n_active_nominal
+            self._kernel = self._nb.features_step
 
     def __reduce__(self) -> tuple[type[AngleStep], tuple[FeatureVector, TrueOnlineTD]]:
         # Copies and pickles rebuild from (copies of) the two objects, so the arrays
@@ -104,6 +105,9 @@ class AngleStep:
         fstate, istate, table = self._fargs
         m, vec, ints, marks = self._targs
         out = np.empty(self._n_out)
-        k = nb.features_step(angles_rad, fstate, istate, table, buf, last, prev, m, vec, ints, marks,
-                             gain, td.alpha, learn, prev is last, out)
+        k = self._kernel(angles_rad, fstate, istate, table, buf, last, prev, m, vec, ints, marks,
+                         gain, td.alpha, learn, prev is last, out)
+        if k < 0:  # the tiles did not change (most steps): FeatureVector._adopt's first case, inlined
+            features._spare = buf
+            return last, out
         return features._adopt(buf, k), out
