@@ -26,6 +26,7 @@ runs headless on a simulated clock and live on the real one.
 from __future__ import annotations
 
 import math
+import operator
 from collections import deque
 from collections.abc import Iterable
 
@@ -40,6 +41,7 @@ __all__ = ["SimulatedArm", "FAULTS"]
 FAULTS: tuple[str, ...] = ("disconnect", "stuck:<joint>", "nan", "noise", "latency", "stale", "out_of_range")
 _SPIKE_LATENCY_S = 0.5
 _new_tuple = tuple.__new__
+_le = operator.le
 _FAULT_NOISE_RAD = 0.05
 
 
@@ -64,6 +66,7 @@ class SimulatedArm(ArmBackend):
         self.lo, self.hi = config.limits_rad(margin=False)
         self.cap = config.speed_cap_rad_s
         self._cap_f: list[float] = np.broadcast_to(self.cap, (config.n_joints,)).astype(np.float64).tolist()
+        self._neg_cap_f = [-c for c in self._cap_f]
         n = config.n_joints
         self._n = n
         q0 = np.zeros(n) if initial_rad is None else np.asarray(initial_rad, dtype=np.float64)
@@ -193,11 +196,15 @@ class SimulatedArm(ArmBackend):
         # Non-finite -> 0, then capped to [-cap, cap]; on plain floats (a handful of joints).
         # (NaN fails both sides of the range test.)
         v_f = v_in.tolist()
-        out = [x if -c <= x <= c else (0.0 if not math.isfinite(x) else (c if x > 0.0 else -c))
-               for x, c in zip(v_f, self._cap_f, strict=True)]
+        if all(map(_le, self._neg_cap_f, v_f)) and all(map(_le, v_f, self._cap_f)):
+            # Nothing to cap (the usual case after the safety filter): a copy is cheaper than a new array.
+            out = v_f
+            v = v_in.copy()
+        else:
+            out = [x if -c <= x <= c else (0.0 if not math.isfinite(x) else (c if x > 0.0 else -c))
+                   for x, c in zip(v_f, self._cap_f, strict=True)]
+            v = np.array(out)
         moving = any(out)
-        # Nothing capped (the usual case after the safety filter): a copy is cheaper than a new array.
-        v = v_in.copy() if out == v_f else np.array(out)
         sent = v
         for name in self.faults:
             if name.startswith("stuck:"):

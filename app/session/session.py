@@ -21,6 +21,7 @@ runners differ only in where inputs come from and how time passes.
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
@@ -44,6 +45,7 @@ from app.tasks import Task, TaskEvent
 __all__ = ["Session", "StepRecord", "SessionEvent"]
 
 _new_tuple = tuple.__new__
+_le = operator.le
 
 
 class StepRecord(NamedTuple):
@@ -272,12 +274,8 @@ class Session:
         # One test for NaN/inf and for readings well outside the limits (NaN fails
         # both sides); on plain floats, as there are only a handful of joints.
         lo_sane = self._lo_sane
-        sane = len(q_list) == len(lo_sane)
-        if sane:
-            for x, lo, hi in zip(q_list, lo_sane, self._hi_sane, strict=True):
-                if not lo <= x <= hi:
-                    sane = False
-                    break
+        sane = (len(q_list) == len(lo_sane) and all(map(_le, lo_sane, q_list))
+                and all(map(_le, q_list, self._hi_sane)))
         if not sane:
             if len(q_list) != len(lo_sane):
                 reason = f"reading of {len(q_list)} joints, expected {len(self._lo_sane)}"
