@@ -129,7 +129,7 @@ class SimulatedArm(ArmBackend):
                 lo_f, hi_f = self._lo_f, self._hi_f
                 for j, v_j in enumerate(self._v_f):
                     if v_j != 0.0:
-                        x = q[j].item() + v_j * dt
+                        x = q.item(j) + v_j * dt
                         hi = hi_f[j]
                         if x > hi:
                             x = hi

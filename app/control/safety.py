@@ -16,11 +16,14 @@ request.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, field
 
 import numpy as np
 
 __all__ = ["SafetyFilter"]
+
+_le = operator.le
 
 
 @dataclass
@@ -44,6 +47,8 @@ class SafetyFilter:
         self._limits = list(zip(np.asarray(self.lo_rad, dtype=np.float64).tolist(),
                                 np.asarray(self.hi_rad, dtype=np.float64).tolist(), cap.tolist(), strict=True))
         self._n = len(self._limits)
+        self._lo_f = [lim[0] for lim in self._limits]
+        self._hi_f = [lim[1] for lim in self._limits]
 
     def apply(self, velocity_rad_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
         """The safe version of ``velocity_rad_s`` at the measured ``angles_rad``."""
@@ -64,6 +69,31 @@ class SafetyFilter:
             self.rejected_nonfinite += 1
             return np.zeros(n)
         inv_dt = 1.0 / self.dt_s
+        if all(map(_le, self._lo_f, angles_rad)) and all(map(_le, angles_rad, self._hi_f)):
+            # Every joint inside its limits (NaN fails the test; the usual case): the joints
+            # at rest keep their command as it is, the others take the full path below.
+            out = list(velocity_rad_s)
+            changed = False
+            limits = self._limits
+            for j, vi in enumerate(velocity_rad_s):
+                if vi == 0.0:
+                    continue
+                if not math.isfinite(vi):
+                    self.rejected_nonfinite += 1
+                    return np.zeros(n)
+                lo, hi, cap = limits[j]
+                qi = angles_rad[j]
+                up = (hi - qi) * inv_dt
+                up = 0.0 if up < 0.0 else (cap if up > cap else up)
+                down = (lo - qi) * inv_dt
+                down = -cap if down < -cap else (0.0 if down > 0.0 else down)
+                o = up if vi > up else (down if vi < down else vi)
+                if o != vi:
+                    changed = True
+                    out[j] = o
+            if changed:
+                self.clamped += 1
+            return np.array(out)
         out = []
         changed = False
         for vi, qi, (lo, hi, cap) in zip(velocity_rad_s, angles_rad, self._limits, strict=True):

@@ -101,3 +101,35 @@ def test_wrong_shape_is_rejected_to_hold() -> None:
     f = make()
     assert_array_equal(f.apply(np.zeros(2), np.zeros(N)), np.zeros(N))
     assert f.rejected_nonfinite == 1
+
+
+def _reference_apply(f: SafetyFilter, v: list[float], q: list[float]) -> tuple[list[float], int, int]:
+    """The filter's rules joint by joint, with no fast path: (output, rejected, clamped)."""
+    out, changed = [], False
+    for vi, qi, lo, hi, cap in zip(v, q, LO.tolist(), HI.tolist(), CAP.tolist(), strict=True):
+        if not (np.isfinite(vi) and np.isfinite(qi)):
+            return [0.0] * N, 1, 0
+        up = min(max((hi - qi) * (1.0 / DT), 0.0), cap)
+        down = max(min((lo - qi) * (1.0 / DT), 0.0), -cap)
+        o = up if vi > up else (down if vi < down else vi)
+        changed = changed or o != vi
+        out.append(o)
+    return out, 0, int(changed)
+
+
+position = st.one_of(st.floats(-2.5, 2.5), st.sampled_from([float("nan"), float("inf"), 0.0]))
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(any_float, min_size=N, max_size=N), st.lists(position, min_size=N, max_size=N),
+       st.lists(st.booleans(), min_size=N, max_size=N))
+def test_apply_floats_equals_the_rules_joint_by_joint(v, q, rest) -> None:
+    """Its fast paths (all joints inside their limits; joints at rest) change nothing: the
+    same output bit for bit, the same counters, as the rules applied to every joint."""
+    v = [0.0 if r else x for x, r in zip(v, rest, strict=True)]  # most joints rest, most steps
+    f = make()
+    out = f.apply_floats(list(v), list(q))
+    want, rejected, clamped = _reference_apply(f, v, q)
+    assert out.tolist() == want or (rejected and not out.any())
+    assert [np.signbit(x) for x in out.tolist()] == [np.signbit(x) for x in want]
+    assert (f.rejected_nonfinite, f.clamped) == (rejected, clamped)
