@@ -137,21 +137,24 @@ def _run_compare(args: argparse.Namespace) -> int:
     return 0 if doc["completed"] else 1
 
 
-def _serve_parser(sub: argparse._SubParsersAction) -> None:
-    from app.live.serve import add_serve_arguments
-
+def _serve_parser(sub: argparse._SubParsersAction, full: bool = True) -> None:
     p = sub.add_parser("serve", help="the live system: control loop, HTTP API and viser dashboard",
                        description="Starts the control loop, the HTTP API and the viser dashboard in one process.")
-    add_serve_arguments(p)
+    if full:  # (its options import the live system: only when it is the command)
+        from app.live.serve import add_serve_arguments
+
+        add_serve_arguments(p)
 
 
-def _sweep_parser(sub: argparse._SubParsersAction) -> None:
-    from app.sweep.cli import add_sweep_arguments
-
-    add_sweep_arguments(sub.add_parser(
+def _sweep_parser(sub: argparse._SubParsersAction, full: bool = True) -> None:
+    p = sub.add_parser(
         "sweep", help="many headless experiments over a grid of settings (local pool or Ray), resumable",
         description="Every cell is one headless experiment; results.csv/.parquet, summary.csv/.json and plots "
-        "go to --out. See docs/sweeps.md."))
+        "go to --out. See docs/sweeps.md.")
+    if full:  # (its options import the sweep package: only when it is the command)
+        from app.sweep.cli import add_sweep_arguments
+
+        add_sweep_arguments(p)
 
 
 def _print_table(summary: dict) -> None:
@@ -301,13 +304,17 @@ def _print_population(pop: dict) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m app", description="Direct Predictive Collaborative Control of a prosthetic arm")
     sub = parser.add_subparsers(dest="command", required=True)
+    # The sweep's and the live system's options are built only when one of them is the
+    # command (or none is given yet): an experiment does not import either (~0.1 s).
+    words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+    command = words[0] if words else None
     _experiment_parser(sub)
     _compare_parser(sub)
     add_replay_parsers(sub)
-    _sweep_parser(sub)
+    _sweep_parser(sub, full=command in (None, "sweep"))
     add_report_parser(sub)
     try:
-        _serve_parser(sub)
+        _serve_parser(sub, full=command in (None, "serve"))
     except ImportError:  # the live system is optional for headless use
         pass
     args = parser.parse_args(argv)
