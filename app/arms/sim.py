@@ -163,7 +163,12 @@ class SimulatedArm(ArmBackend):
     def read(self) -> ArmReading:
         if not self.connected or "disconnect" in self.faults:
             raise BackendError("simulated arm: no connection")
-        self._advance()
+        if self._pending or self.watchdog_s is not None:
+            self._advance()
+        else:  # _advance without delayed commands or a watchdog (headless runs): integrate to now
+            now = self.clock.now()
+            if now > self._t:
+                self._integrate_to(now)
         faults = self.faults
         if faults and "stale" in faults:
             if self._stale is None:
