@@ -13,13 +13,22 @@ Prints medians over repeats, measured side by side in one run:
   time and real-time factor (target: < 2 s).
 
 ``--backend`` picks the learner's path (``DPCC_LEARNER_BACKEND``) for all of it.
+
+    python benchmarks/bench_step.py --against /path/to/other/checkout [--rounds 5]
+
+measures ``Session.step`` (replayed inputs) and the paper-size session in that checkout
+and in this one, alternately, each measurement in its own process, and prints both
+medians and their ratio (this / other): the way to compare revisions on a shared,
+noisy machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
 import time
 import sys
 from dataclasses import replace
@@ -27,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's app, not an installed one
+# This checkout's app, not an installed one (or, for --against's workers, the checkout compared).
+sys.path.insert(0, os.environ.get("DPCC_BENCH_ROOT") or str(Path(__file__).resolve().parent.parent))
 
 from app.arms.config import load_arm_config  # noqa: E402
 from app.arms.sim import SimulatedArm  # noqa: E402
@@ -110,15 +120,96 @@ def session_step_cost(steps: int, seed: int = 0) -> tuple[float, float]:
     return statistics.median(chunks), user_s / (100 * len(chunks))
 
 
+def replayed_step_cost(steps: int, seed: int = 0) -> float:
+    """Median cost (s) of ``Session.step`` over 100-step chunks, fed the inputs the
+    simulated user gave in a first run (so the user's cost is not in it)."""
+    task = load_task("maze")
+    cfg = load_arm_config()
+
+    def build() -> tuple[Session, SimClock]:
+        clock = SimClock()
+        q0 = np.zeros(cfg.n_joints)
+        q0[[cfg.index(j) for j in task.joints]] = task.start_rad
+        arm = SimulatedArm(cfg, clock=clock, initial_rad=q0, seed=seed + 1)
+        arm.connect()
+        return Session(arm, load_task("maze"), clock, control=ControlSettings(mode="dpcc", k=0.1)), clock
+
+    session, clock = build()
+    user = SimulatedUser(session.task, 30.0, replace(UserModelConfig(), seed=seed))
+    inputs = []
+    for _ in range(steps):
+        inputs.append(user.act(clock.now(), session.angles, session.state.attended))
+        session.step(inputs[-1])
+        clock.advance(1.0 / 30.0)
+    session, clock = build()
+    step, advance = session.step, clock.advance
+    chunks = []
+    for c0 in range(0, steps - 99, 100):
+        t0 = time.perf_counter()
+        for inp in inputs[c0:c0 + 100]:
+            step(inp)
+            advance(1.0 / 30.0)
+        chunks.append((time.perf_counter() - t0) / 100)
+    return statistics.median(chunks)
+
+
+def _worker(kind: str, steps: int) -> None:
+    """One measurement in this process (``--against``): a JSON line on stdout."""
+    if kind == "step":
+        print(json.dumps({"step_s": replayed_step_cost(steps)}))
+        return
+    run_experiment(ExperimentConfig(task="maze", train_circuits=1, dpcc_circuits=0, seed=0))  # kernels loaded
+    c0 = time.process_time()
+    result = run_experiment(ExperimentConfig(task="maze", train_circuits=30, dpcc_circuits=53, seed=0))
+    print(json.dumps({"wall_s": result.wall_time_s, "cpu_s": time.process_time() - c0,
+                      "steps": len(result.records)}))
+
+
+def against(other: Path, rounds: int, steps: int) -> None:
+    """This checkout and ``other`` alternately, each measurement in a fresh process."""
+    here = Path(__file__).resolve().parent.parent
+    script = "benchmarks/bench_step.py"
+    res: dict[str, dict[str, list[float]]] = {"this": {}, "other": {}}
+    for _ in range(rounds):
+        for kind in ("step", "session"):
+            for name, root in (("other", other), ("this", here)):
+                # The other checkout may predate --worker: run this file against its app.
+                env = dict(os.environ, PYTHONPATH=str(root), DPCC_BENCH_ROOT=str(root))
+                out = subprocess.run([sys.executable, str(here / script), "--worker", kind, "--steps", str(steps)],
+                                     cwd=root, env=env, capture_output=True, text=True, check=True).stdout
+                for k, v in json.loads(out.strip().splitlines()[-1]).items():
+                    res[name].setdefault(k, []).append(v)
+    print(f"side by side ({rounds} alternating rounds, each in its own process): this = {here}, other = {other}")
+    for key, label, scale, unit in (("step_s", "Session.step (replayed inputs, median of 100-step chunks)", 1e6, "us"),
+                                    ("wall_s", "paper-size maze session, wall time (target < 2 s)", 1.0, "s"),
+                                    ("cpu_s", "paper-size maze session, CPU time", 1.0, "s")):
+        a, b = res["this"][key], res["other"][key]
+        print(f"  {label}: this {statistics.median(a) * scale:.2f} {unit} (min {min(a) * scale:.2f}), "
+              f"other {statistics.median(b) * scale:.2f} {unit} (min {min(b) * scale:.2f}), "
+              f"ratio {statistics.median(a) / statistics.median(b):.2f}")
+    steps_run = res["this"]["steps"][0]
+    wall = statistics.median(res["this"]["wall_s"])
+    print(f"  this: {steps_run:.0f} steps, {steps_run / 30.0 / wall:.0f}x real time")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--session-repeats", type=int, default=3)
     ap.add_argument("--backend", default="auto", choices=("auto", "numpy", "numba"))
+    ap.add_argument("--against", type=Path, default=None, help="another checkout to compare with, side by side")
+    ap.add_argument("--rounds", type=int, default=5, help="alternating rounds for --against")
+    ap.add_argument("--worker", choices=("step", "session"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.backend != "auto":
         os.environ["DPCC_LEARNER_BACKEND"] = args.backend
+    if args.worker:
+        _worker(args.worker, args.steps)
+        return
+    if args.against is not None:
+        against(args.against.resolve(), args.rounds, args.steps)
+        return
     from app.learning.gvf import resolve_backend
 
     print(f"learner backend: {resolve_backend()}")
