@@ -52,6 +52,7 @@ from app.tasks import Task
 
 __all__ = ["SimulatedUser"]
 
+_new_tuple = tuple.__new__
 _REST = UserInput(0.0, False)
 _TOGGLE = UserInput(0.0, True)
 
@@ -205,7 +206,7 @@ class SimulatedUser:
         forward.record(t_s, attended, u)
         out = self.noise.apply(u, self._normal(), fat)
         self.arm_lag.command(t_s, attended, out, True)
-        return UserInput(out, False)
+        return _new_tuple(UserInput, (out, False))  # UserInput(out, False) without its __new__'s frame
 
     def _start_pause(self, t_s: float) -> None:
         self.mode = "pause"
