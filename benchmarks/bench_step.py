@@ -121,8 +121,10 @@ def session_step_cost(steps: int, seed: int = 0) -> tuple[float, float]:
 
 
 def replayed_step_cost(steps: int, seed: int = 0) -> float:
-    """Median cost (s) of ``Session.step`` over 100-step chunks, fed the inputs the
-    simulated user gave in a first run (so the user's cost is not in it)."""
+    """Median cost (s of CPU time) of ``Session.step`` over 100-step chunks, fed the inputs
+    the simulated user gave in a first run (so the user's cost is not in it). CPU time,
+    not the wall clock: on a shared machine a chunk's wall time includes the time the
+    process waited for a core (up to 100x the step itself at a load average of 15)."""
     task = load_task("maze")
     cfg = load_arm_config()
 
@@ -145,11 +147,11 @@ def replayed_step_cost(steps: int, seed: int = 0) -> float:
     step, advance = session.step, clock.advance
     chunks = []
     for c0 in range(0, steps - 99, 100):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for inp in inputs[c0:c0 + 100]:
             step(inp)
             advance(1.0 / 30.0)
-        chunks.append((time.perf_counter() - t0) / 100)
+        chunks.append((time.thread_time() - t0) / 100)
     return statistics.median(chunks)
 
 
@@ -180,7 +182,7 @@ def against(other: Path, rounds: int, steps: int) -> None:
                 for k, v in json.loads(out.strip().splitlines()[-1]).items():
                     res[name].setdefault(k, []).append(v)
     print(f"side by side ({rounds} alternating rounds, each in its own process): this = {here}, other = {other}")
-    for key, label, scale, unit in (("step_s", "Session.step (replayed inputs, median of 100-step chunks)", 1e6, "us"),
+    for key, label, scale, unit in (("step_s", "Session.step (replayed inputs, CPU time, median of 100-step chunks; target < 20 us)", 1e6, "us"),
                                     ("wall_s", "paper-size maze session, wall time (target < 2 s)", 1.0, "s"),
                                     ("cpu_s", "paper-size maze session, CPU time", 1.0, "s")):
         a, b = res["this"][key], res["other"][key]
