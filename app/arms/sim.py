@@ -26,6 +26,7 @@ runs headless on a simulated clock and live on the real one.
 from __future__ import annotations
 
 import math
+import operator
 from collections import deque
 from collections.abc import Iterable
 
@@ -39,6 +40,8 @@ __all__ = ["SimulatedArm", "FAULTS"]
 
 FAULTS: tuple[str, ...] = ("disconnect", "stuck:<joint>", "nan", "noise", "latency", "stale", "out_of_range")
 _SPIKE_LATENCY_S = 0.5
+_new_tuple = tuple.__new__
+_le = operator.le
 _FAULT_NOISE_RAD = 0.05
 
 
@@ -63,6 +66,7 @@ class SimulatedArm(ArmBackend):
         self.lo, self.hi = config.limits_rad(margin=False)
         self.cap = config.speed_cap_rad_s
         self._cap_f: list[float] = np.broadcast_to(self.cap, (config.n_joints,)).astype(np.float64).tolist()
+        self._neg_cap_f = [-c for c in self._cap_f]
         n = config.n_joints
         self._n = n
         q0 = np.zeros(n) if initial_rad is None else np.asarray(initial_rad, dtype=np.float64)
@@ -70,6 +74,10 @@ class SimulatedArm(ArmBackend):
         self.velocity_rad_s = np.zeros(n)
         self._moving = False
         """Some joint has a nonzero velocity (else the angles stay as they are)."""
+        self._v_f: list[float] = [0.0] * n
+        """``velocity_rad_s`` as plain floats."""
+        self._lo_f: list[float] = self.lo.tolist()
+        self._hi_f: list[float] = self.hi.tolist()
         self.latency_s = float(latency_s)
         self.noise_std_rad = float(noise_std_rad)
         self.rng = np.random.default_rng(seed)
@@ -115,8 +123,20 @@ class SimulatedArm(ArmBackend):
         dt = t - self._t
         if dt > 0:
             if self._moving:  # at rest (often: one joint at a time moves, many steps none) nothing moves
-                q = self.angles_rad + self.velocity_rad_s * dt
-                self.angles_rad = np.minimum(np.maximum(q, self.lo), self.hi)
+                # Only the joints with a nonzero velocity move (most steps one): on plain floats,
+                # the operations of ``min(max(q + v dt, lo), hi)`` on the arrays, joint by joint.
+                q = self.angles_rad.copy()
+                lo_f, hi_f = self._lo_f, self._hi_f
+                for j, v_j in enumerate(self._v_f):
+                    if v_j != 0.0:
+                        x = q.item(j) + v_j * dt
+                        hi = hi_f[j]
+                        if x > hi:
+                            x = hi
+                        elif x < lo_f[j]:
+                            x = lo_f[j]
+                        q[j] = x
+                self.angles_rad = q
             self._t = t
 
     def _advance(self) -> None:
@@ -131,9 +151,11 @@ class SimulatedArm(ArmBackend):
             t_act, v, moving = pending.popleft()
             self._integrate_to(t_act)
             self.velocity_rad_s, self._moving = v, moving
+            self._v_f = v.tolist()
         if self.watchdog_s is not None and self._moving and now > self._last_send_t + self.watchdog_s:
             self._integrate_to(max(self._last_send_t + self.watchdog_s, self._t))
             self.velocity_rad_s, self._moving = np.zeros(self.config.n_joints), False
+            self._v_f = [0.0] * self._n
             pending.clear()
         if now > self._t:
             self._integrate_to(now)
@@ -141,7 +163,12 @@ class SimulatedArm(ArmBackend):
     def read(self) -> ArmReading:
         if not self.connected or "disconnect" in self.faults:
             raise BackendError("simulated arm: no connection")
-        self._advance()
+        if self._pending or self.watchdog_s is not None:
+            self._advance()
+        else:  # _advance without delayed commands or a watchdog (headless runs): integrate to now
+            now = self.clock.now()
+            if now > self._t:
+                self._integrate_to(now)
         faults = self.faults
         if faults and "stale" in faults:
             if self._stale is None:
@@ -160,8 +187,9 @@ class SimulatedArm(ArmBackend):
             if "out_of_range" in self.faults:
                 q[0] = self.hi[0] + 0.2
         true_q = self.angles_rad.copy()
-        return ArmReading(q.copy() if q is not self.angles_rad else true_q, self.velocity_rad_s.copy(), self._t,
-                          None, true_q)
+        # (tuple.__new__: the NamedTuple without its generated __new__'s Python frame.)
+        return _new_tuple(ArmReading, (q.copy() if q is not self.angles_rad else true_q,
+                                       self.velocity_rad_s.copy(), self._t, None, true_q))
 
     def send(self, velocity_rad_s: np.ndarray) -> np.ndarray:
         if not self.connected or "disconnect" in self.faults:
@@ -172,10 +200,16 @@ class SimulatedArm(ArmBackend):
             raise ValueError(f"expected {self._n} velocities, got shape {v_in.shape}")
         # Non-finite -> 0, then capped to [-cap, cap]; on plain floats (a handful of joints).
         # (NaN fails both sides of the range test.)
-        out = [x if -c <= x <= c else (0.0 if not math.isfinite(x) else (c if x > 0.0 else -c))
-               for x, c in zip(v_in.tolist(), self._cap_f, strict=True)]
+        v_f = v_in.tolist()
+        if all(map(_le, self._neg_cap_f, v_f)) and all(map(_le, v_f, self._cap_f)):
+            # Nothing to cap (the usual case after the safety filter): a copy is cheaper than a new array.
+            out = v_f
+            v = v_in.copy()
+        else:
+            out = [x if -c <= x <= c else (0.0 if not math.isfinite(x) else (c if x > 0.0 else -c))
+                   for x, c in zip(v_f, self._cap_f, strict=True)]
+            v = np.array(out)
         moving = any(out)
-        v = np.array(out)
         sent = v
         for name in self.faults:
             if name.startswith("stuck:"):
@@ -189,10 +223,12 @@ class SimulatedArm(ArmBackend):
             self._pending.append((self._t + latency, v, moving))
         else:
             self.velocity_rad_s, self._moving = v, moving
+            self._v_f = out if v is sent else v.tolist()
         return sent
 
     def disconnect(self) -> None:
         self.velocity_rad_s, self._moving = np.zeros(self.config.n_joints), False
+        self._v_f = [0.0] * self._n
         self._pending.clear()
         self.connected = False
 

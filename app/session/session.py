@@ -21,6 +21,7 @@ runners differ only in where inputs come from and how time passes.
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
@@ -42,6 +43,9 @@ from app.session.switch_hook import SwitchHook
 from app.tasks import Task, TaskEvent
 
 __all__ = ["Session", "StepRecord", "SessionEvent"]
+
+_new_tuple = tuple.__new__
+_le = operator.le
 
 
 class StepRecord(NamedTuple):
@@ -270,12 +274,8 @@ class Session:
         # One test for NaN/inf and for readings well outside the limits (NaN fails
         # both sides); on plain floats, as there are only a handful of joints.
         lo_sane = self._lo_sane
-        sane = len(q_list) == len(lo_sane)
-        if sane:
-            for x, lo, hi in zip(q_list, lo_sane, self._hi_sane, strict=True):
-                if not lo <= x <= hi:
-                    sane = False
-                    break
+        sane = (len(q_list) == len(lo_sane) and all(map(_le, lo_sane, q_list))
+                and all(map(_le, q_list, self._hi_sane)))
         if not sane:
             if len(q_list) != len(lo_sane):
                 reason = f"reading of {len(q_list)} joints, expected {len(self._lo_sane)}"
@@ -297,17 +297,21 @@ class Session:
         learn = self._learn
         if learn.td is not self.td or learn.features is not self.features:  # swapped (a benchmark's Horde)
             learn = self._learn = AngleStep(self.features, self.td)
-        active, pred = learn(q, self._prev_active, self._one_minus_gamma, learning)
-        self.assist.learn(self._prev_active, active, q, learning)
+        prev_active = self._prev_active
+        active, pred = learn(q, prev_active, self._one_minus_gamma, learning)
+        assist = self.assist
+        if assist.learner is not None:  # (nothing to learn for the paper's DPCC)
+            assist.learn(prev_active, active, q, learning)
         switching = self.switching
         reorders = switching.reorders
         if reorders:
-            switching.learn(self._prev_active, active, learning)
+            switching.learn(prev_active, active, learning)
         self._prev_active = active
         self.prediction = pred
 
         task = self.task
-        task.phase = self.control.mode
+        control = self.control
+        task.phase = control.mode
         events = task.update(t, self.scoring(reading, q))
         if events:
             for ev in events:
@@ -317,15 +321,18 @@ class Session:
             self._latch(t, self.fault, i)
             return self._record(i, t, user, q, zeros, zeros, False)
 
-        left = self.state.attended
-        v, self.state, info = self.assist.control(q, pred, self._one_minus_gamma, user, self.state, self.control, t)
+        state = self.state
+        left = state.attended
+        v, state, info = assist.control(q, pred, self._one_minus_gamma, user, state, control, t)
+        self.state = state
+        toggled = info.toggled
         if reorders:
-            if info.toggled:
-                self.state = replace(self.state, attended=switching.on_toggle(left))
-            switching.after_step(self.state.attended, info.user_moving, info.toggled)
-        if info.toggled:
+            if toggled:
+                self.state = state = replace(state, attended=switching.on_toggle(left))
+            switching.after_step(state.attended, info.user_moving, toggled)
+        if toggled:
             task.on_toggle(t)
-            self.events.append(SessionEvent("toggle", t, i, self.joints[self.state.attended]))
+            self.events.append(SessionEvent("toggle", t, i, self.joints[state.attended]))
         elif info.user_moving and task.switch_since_s is not None:
             task.on_move(t)
         # The whole arm's command as plain floats: zero for the joints not controlled.
@@ -346,10 +353,11 @@ class Session:
             before = self._track_prev[2] if self._track_prev is not None else self._zeros_all
             # (reading, time it was taken, command sent now, command in force until then, when)
             self._track_prev = (q_all, reading.time_s, sent, before, self.clock.now())
-        # self._record(...), inlined: this is every step's return.
-        self.last = rec = StepRecord(
-            i, t, self.control.mode, self.state.attended, float(user.signal), bool(user.toggle), q, pred,
-            sent[ix], v, info.dpcc_engaged, self.td.delta, len(task.circuits), self.fault)
+        # self._record(...), inlined: this is every step's return. (tuple.__new__: the
+        # NamedTuple without its generated __new__'s Python frame; the same record.)
+        self.last = rec = _new_tuple(StepRecord, (
+            i, t, control.mode, state.attended, float(user.signal), bool(user.toggle), q, pred,
+            sent[ix], v, info.dpcc_engaged, self.td.delta, len(task.circuits), self.fault))
         return rec
 
     def _tracking_fault(self, q_all: np.ndarray, t_read: float, t: float, i: int) -> bool:
