@@ -303,6 +303,17 @@ class ControlLoop:
         self._last_checkpoint_t = self.clock.now()
         return save_checkpoint(self.session, p)
 
+    def load_checkpoint(self, path: Path) -> dict[str, Any]:
+        """Restore the learner from a checkpoint (on the loop thread: call through :meth:`call`;
+        :class:`~app.session.checkpoint.CheckpointError` and nothing changed if it does not fit).
+        The switching strategy it restores becomes the loop's too, as a PATCH's does, so the
+        sessions a later task change builds keep it."""
+        from app.session.checkpoint import load_checkpoint
+
+        meta = load_checkpoint(self.session, path)
+        self.config = replace(self.config, switching=self.session.switching.name)
+        return meta
+
     def _publish(self, rec: StepRecord | None, age: float | None = None) -> None:
         r = self.recorder
         self.publisher.publish(

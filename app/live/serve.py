@@ -147,7 +147,7 @@ def _serve(args: argparse.Namespace, supervisor: Supervisor) -> int:
 def _run(args: argparse.Namespace, api_sock: socket.socket, supervisor: Supervisor) -> int:
     from app.live.api import create_app
     from app.live.loop import ControlLoop
-    from app.session.checkpoint import CheckpointError, load_checkpoint
+    from app.session.checkpoint import CheckpointError
 
     security = security_for(args, api_sock)
     try:
@@ -175,7 +175,7 @@ def _run(args: argparse.Namespace, api_sock: socket.socket, supervisor: Supervis
                 refused.append(True)
                 return _error(f"--resume: no checkpoint at {ckpt}")
             try:
-                meta = load_checkpoint(loop.session, ckpt)
+                meta = loop.load_checkpoint(ckpt)
             except CheckpointError as e:
                 refused.append(True)
                 return _error(f"{e} (move it away or choose another --checkpoint)")

@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException
 
 from app.live.routers.deps import LOOP_CALL_TIMEOUT_S, LoopDep, OptionsDep, body_error, resolve_checkpoint_path
 from app.live.schemas import CheckpointLoad, CheckpointRead, CheckpointSave
-from app.session.checkpoint import CheckpointError, load_checkpoint
+from app.session.checkpoint import CheckpointError
 
 router = APIRouter(prefix="/learner", tags=["learner"])
 
@@ -51,7 +51,7 @@ def load_learner(body: CheckpointLoad, loop: LoopDep, options: OptionsDep) -> Ch
     if not p.is_file():
         raise HTTPException(404, detail=f"no checkpoint {body.path!r} in {root.resolve()}")
     try:
-        loop.call(lambda: load_checkpoint(loop.session, p), LOOP_CALL_TIMEOUT_S)
+        loop.call(lambda: loop.load_checkpoint(p), LOOP_CALL_TIMEOUT_S)
     except CheckpointError as e:
         raise body_error("path", str(e), "checkpoint_error") from None
     return _read(root, p)
