@@ -64,22 +64,23 @@ def _maze_joint(task: Mapping[str, Any], q: Sequence[float], layout: Mapping[str
     if len(pts) < 2:
         return None
     forward = task.get("target") == "turn"
-    x, y = float(q[0]), float(q[1])
+    n = len(pts[0])  # any number of joints (corridor3: three)
+    x = [float(v) for v in q[:n]]
     # The nearest segment of the centre line.
     best, best_d = 0, math.inf
     for i in range(len(pts) - 1):
-        (ax, ay), (bx, by) = pts[i], pts[i + 1]
-        dx, dy = bx - ax, by - ay
-        L2 = dx * dx + dy * dy
-        t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
-        d = math.hypot(x - (ax + t * dx), y - (ay + t * dy))
+        a, b = pts[i], pts[i + 1]
+        d_ab = [bj - aj for aj, bj in zip(a, b, strict=True)]
+        L2 = sum(v * v for v in d_ab)
+        t = 0.0 if L2 == 0 else max(0.0, min(1.0, sum((xj - aj) * dj for xj, aj, dj in zip(x, a, d_ab, strict=True)) / L2))
+        d = math.dist(x, [aj + t * dj for aj, dj in zip(a, d_ab, strict=True)])
         if d < best_d:
             best, best_d = i, d
     ahead = pts[best + 1:] if forward else pts[:best + 1][::-1]
-    for px, py in ahead:
-        err = (px - x, py - y)
-        if max(abs(err[0]), abs(err[1])) > _REACHED_RAD:
-            i = 0 if abs(err[0]) >= abs(err[1]) else 1
+    for p in ahead:
+        err = [pj - xj for pj, xj in zip(p, x, strict=True)]
+        i = max(range(n), key=lambda k: abs(err[k]))  # ties: the first joint, as with two
+        if abs(err[i]) > _REACHED_RAD:
             return i, err[i]
     return None
 

@@ -36,6 +36,7 @@ from app.live import session_service
 from ._assist_panel import AssistPanel, ghost_rad
 from ._controls import Controls
 from ._session_panel import SessionPanel, reset_fault
+from ._joint_space import joint_pairs, pair_label
 from ._plots import JointSpaceChart, TraceCharts
 from ._replay import ReplayControls, replay_source
 from ._scene import ArmScene
@@ -180,6 +181,9 @@ class Dashboard:
         self.plots_panel.dock_left()
         self.plots_panel.set_width(390)
         self.joint_space: JointSpaceChart | None = None
+        self.pair_chooser: Any = None
+        """The joint-pair dropdown of the joint-space view (tasks of more than two joints)."""
+        self._pair_wanted: tuple[int, int] = (0, 1)
         self.traces: TraceCharts | None = None
         self._legend: Any = None
         self._circuits_folder: Any = None
@@ -224,7 +228,21 @@ class Dashboard:
             self._legend.remove()
         if self.traces is not None:
             self.traces.remove()
+        if self.pair_chooser is not None:
+            self.pair_chooser.remove()
+            self.pair_chooser = None
+        joints = list(layout["joints"])
+        self._pair_wanted = (0, 1)
         with self._space_tab:
+            if len(joints) > 2:  # one plane at a time, chosen here (applied by the update thread)
+                labels = {pair_label(joints, p): p for p in joint_pairs(joints)}
+                self.pair_chooser = gui.add_dropdown("Joints shown", tuple(labels), order=-1,
+                                                     hint="The pair of joints on the chart's axes")
+
+                def choose(_: Any, labels: dict[str, tuple[int, int]] = labels) -> None:
+                    self._pair_wanted = labels[str(self.pair_chooser.value)]
+
+                self.pair_chooser.on_update(choose)
             self.joint_space = JointSpaceChart(gui, layout, path_s=_PATH_S, order=0)
             self._legend = gui.add_html(self.joint_space.legend_html(), order=1)
             if self._circuits_folder is None:
@@ -238,6 +256,14 @@ class Dashboard:
         self._circuits_text = ""
         self._traced_t_s: float | None = None
         self._trail_count = 0
+
+    def _show_pair(self, pair: tuple[int, int]) -> None:
+        """Redraw the joint-space chart in the plane of ``pair`` (on the update thread)."""
+        assert self.server is not None and self.joint_space is not None
+        layout = self.joint_space.layout
+        self.joint_space.remove()
+        with self._space_tab:
+            self.joint_space = JointSpaceChart(self.server.gui, layout, path_s=_PATH_S, order=0, pair=pair)
 
     # -- the update thread --------------------------------------------------------------
     def _run(self) -> None:
@@ -285,6 +311,8 @@ class Dashboard:
             self._trail_count += 1
             if self._trail_count % 2:  # the 3-D trail at half the trace rate
                 self.scene.set_trail(self._path, self.scene.urdf_cfg(snap.angles_all_rad))
+        if self._pair_wanted != self.joint_space.pair:
+            self._show_pair(self._pair_wanted)
         if now >= due["space"]:
             due["space"] = now + 2.0 / self.update_hz
             self.joint_space.update(np.asarray(snap.angles_rad), np.asarray(ghost_rad(snap)),

@@ -10,6 +10,9 @@ Task geometry is laid out in joint space; it is drawn where the tool tip would
 be (forward kinematics of the tip frame, the joints outside the task at their
 current angles), so a waypoint sphere is where the gripper tip is when the
 joints are at the waypoint, and the maze walls are where the tip touches them.
+A task that grips an object (``pick_and_place``) has it drawn as a blue block: at the
+gripping waypoint, moving with the tip while carried, then where it was released
+(:mod:`._task_object`).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from viser.extras import ViserUrdf
 from app.arms.kinematics import Kinematics, urdf_path
 
 from ._geometry import corridor_walls, resample_polyline, within_tolerance
+from ._task_object import ObjectPlace, object_place
 
 __all__ = ["ArmScene"]
 
@@ -42,6 +46,9 @@ _BARRIER_START = (47, 158, 68)
 _BARRIER_TURN = (250, 176, 5)
 _GHOST_RGBA = (0.08, 0.67, 0.75, 0.35)
 """The prediction's cyan (as in the charts), see-through: a colour the arm itself has nowhere."""
+_OBJECT = (25, 113, 194)
+"""The pick-and-place object: a blue block (no other marker is blue)."""
+_OBJECT_SIZE_M = 0.025
 _ATTENDED = (132, 94, 247)
 """The attended joint's highlight: the purple of the joint-space strip."""
 _ARM_STEP_RAD = 2e-4
@@ -143,6 +150,9 @@ class ArmScene:
         """Wall line segments and their points in joint space."""
         self._barriers: list[Any] = []
         self._touching = False
+        self._object: Any = None
+        """The object of a task that grips one (pick_and_place), else None."""
+        self._object_at: ObjectPlace | None = None
         self.trail = server.scene.add_line_segments(
             "/trail", np.zeros((1, 2, 3)), (28, 79, 216), thickness=0.004, visible=False)
         self._trail_on = True
@@ -218,6 +228,8 @@ class ArmScene:
                 if self._wp_state.get(name) != color:
                     self._wp_state[name] = color
                     self._wp_handles[name].color = color
+            if self._object is not None:
+                self._place_object(task, q, cfg)
         else:
             touching = bool(task.get("touching", False))
             if touching != self._touching:
@@ -225,6 +237,19 @@ class ArmScene:
                 rgb = np.array(_CONTACT if touching else _WALL, dtype=np.uint8)
                 for h, _ in self._walls:
                     h.colors = np.broadcast_to(rgb, h.points.shape).copy()
+
+    def _place_object(self, task: Mapping[str, Any], q: np.ndarray, cfg: np.ndarray) -> None:
+        """The object at its waypoint's tip position, or at the tip while it is carried."""
+        assert self._layout is not None
+        place = object_place(self._layout, task)
+        if place is None:
+            return
+        where, waypoint = place
+        if where == "hand":
+            self._object.position = tuple(self.tip_points(q[None, :], cfg)[0])
+        elif place != self._object_at:
+            self._object.position = tuple(self.tip_points(np.array([self._layout["waypoints"][waypoint]]), cfg)[0])
+        self._object_at = place
 
     def set_trail(self, history_angles_rad: np.ndarray, cfg: np.ndarray) -> None:
         """The tip's path over the given recent angles ``(T, n_task)``, fading into the past."""
@@ -258,6 +283,8 @@ class ArmScene:
         self._walls.clear()
         self._barriers.clear()
         self._touching = False
+        self._object = None
+        self._object_at = None
         self._layout = dict(layout)
         self._task_cols = np.array([self.urdf_joints.index(j) for j in layout["joints"]], dtype=int)
         cfg = self.urdf_cfg(angles_all_rad)
@@ -271,6 +298,10 @@ class ArmScene:
                                     font_screen_scale=1.1)
                 self._wp_handles[name] = h
                 self._task_nodes += [label, h]
+            if object_place(layout, {}) is not None:
+                d = _OBJECT_SIZE_M
+                self._object = s.add_box("/task/object", color=_OBJECT, dimensions=(d, d, d), cast_shadow=False)
+                self._task_nodes.append(self._object)
         else:
             for name, wall in zip(("left", "right"), corridor_walls(np.asarray(layout["centerline"]),
                                                                    float(layout["half_width_rad"])), strict=True):
@@ -292,6 +323,7 @@ class ArmScene:
             pts = self.tip_points(np.array([lay["waypoints"][n] for n in names]), cfg)
             for name, p in zip(names, pts, strict=True):
                 self._wp_handles[name].position = tuple(p)
+            self._object_at = None  # re-placed at the next pose
         else:
             color = np.array(_CONTACT if self._touching else _WALL, dtype=np.uint8)
             for h, q in self._walls:
