@@ -9,7 +9,13 @@ configuration: the second phase's toggles, switching time and time per circuit (
 its circuits, then over seeds) and the change against the baseline of the same seed.
 
     python benchmarks/switching_results.py [--seeds 5] [--tasks pick_and_place,corridor3]
+        [--configs adaptive/none,adaptive/recommended] [--reuse OLD.json]
         [--workers 2] [--train 30] [--assisted 50] [--json OUT.json]
+
+It prints a markdown table ready to paste into docs/tasks.md ("Measured") and whether
+each of issue 10's targets is met. After ``recommended`` changes, the assistance rows
+alone can be re-run against the stored baseline:
+``--configs fixed/recommended,adaptive/recommended --reuse docs/results/switching/runs.json``.
 
 A results script, not a test: it takes minutes (about 2 CPU-minutes per run).
 """
@@ -19,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -38,50 +45,95 @@ def one(task: str, switching: str, assist: str, seed: int, train: int, assisted:
     p = s["phases"]["dpcc"]
     return {"task": task, "switching": switching, "assist": assist, "seed": seed, "completed": s["completed"],
             "circuits": p["circuits"], "toggles": p["toggles"]["mean"], "switch_time_s": p["switch_time_s"]["mean"],
-            "time_s": p["time_s"]["mean"], "contacts": p["contacts"]["mean"], "grasps": p["grasps"]["total"]}
+            "time_s": p["time_s"]["mean"], "contacts": p["contacts"]["mean"], "grasps": p["grasps"]["total"],
+            "phases": s["phases"]}
+
+
+LABELS = {("fixed", "none"): "fixed, `--assist none`", ("fixed", "recommended"): "fixed, `recommended`",
+          ("adaptive", "none"): "adaptive, `--assist none`", ("adaptive", "recommended"): "adaptive, `recommended`"}
+TARGETS = {("adaptive", "none"): (("toggles", -30.0), ("switch_time_s", -30.0)),
+           ("adaptive", "recommended"): (("toggles", -50.0), ("time_s", -25.0))}
+"""Issue 10's targets: the change against fixed/none each configuration must reach (per cent)."""
+
+
+def _changes(rows: list[dict[str, Any]], base: dict[int, dict[str, Any]], key: str) -> list[float]:
+    return [100.0 * (r[key] / base[r["seed"]][key] - 1.0) for r in rows if base[r["seed"]][key]]
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    out = []
+    """A markdown table (docs/tasks.md's): per task and configuration the second phase's
+    means over seeds, and in brackets the change against fixed/none of the same seed,
+    mean [min, max] over seeds; then whether each target is met."""
+    out = ["| task | configuration | seeds | toggles | switching time | time | contacts | grasps |",
+           "|---|---|---|---|---|---|---|---|"]
+    verdicts = []
     for task in dict.fromkeys(r["task"] for r in rows):
         base = {r["seed"]: r for r in rows if r["task"] == task and (r["switching"], r["assist"]) == CONFIGS[0]}
-        out.append(f"{task}: second phase (circuits after training), mean over seeds; change vs fixed/none per seed")
-        for sw, a in CONFIGS:
-            rs = [r for r in rows if r["task"] == task and r["switching"] == sw and r["assist"] == a
-                  and r["seed"] in base]
+        first = True
+        for cfg in CONFIGS:
+            rs = [r for r in rows if r["task"] == task and (r["switching"], r["assist"]) == cfg and r["seed"] in base]
             if not rs:
                 continue
 
-            def m(k: str, rs: list[dict[str, Any]] = rs) -> float:
-                return statistics.mean(r[k] for r in rs)
+            def cell(key: str, fmt: str, unit: str = "", rs: list[dict[str, Any]] = rs, cfg: tuple[str, str] = cfg,
+                     base: dict[int, dict[str, Any]] = base) -> str:
+                v = format(statistics.mean(r[key] for r in rs), fmt) + unit
+                c = _changes(rs, base, key)
+                if cfg == CONFIGS[0] or not c:
+                    return v
+                return f"{v} ({statistics.mean(c):+.0f}% [{min(c):+.0f}, {max(c):+.0f}])"
 
-            def ch(k: str, rs: list[dict[str, Any]] = rs, base: dict[int, dict[str, Any]] = base) -> str:
-                c = [100.0 * (r[k] / base[r["seed"]][k] - 1.0) for r in rs if base[r["seed"]][k]]
-                return f"{statistics.mean(c):+.1f}% [{min(c):+.0f}, {max(c):+.0f}]" if c else "-"
-
-            out.append(f"  {sw + '/' + a:<22} seeds {len(rs)} completed {all(r['completed'] for r in rs)}: "
-                       f"toggles {m('toggles'):6.2f} ({ch('toggles')})  switching {m('switch_time_s'):5.2f} s "
-                       f"({ch('switch_time_s')})  time {m('time_s'):5.1f} s ({ch('time_s')})  "
-                       f"contacts {m('contacts'):.2f}  grasps {m('grasps'):.0f}")
-    return "\n".join(out)
+            done = "" if all(r["completed"] for r in rs) else " (not all completed)"
+            out.append(f"| {'`' + task + '`' if first else ''} | {LABELS[cfg]}{done} | {len(rs)} | "
+                       f"{cell('toggles', '.1f')} | {cell('switch_time_s', '.2f', ' s')} | {cell('time_s', '.1f', ' s')} | "
+                       f"{statistics.mean(r['contacts'] for r in rs):.2f} | {statistics.mean(r['grasps'] for r in rs):.0f} |")
+            first = False
+            for key, target in TARGETS.get(cfg, ()):
+                c = _changes(rs, base, key)
+                if c:
+                    m = statistics.mean(c)
+                    verdicts.append(f"- `{task}` {LABELS[cfg]}: {key} {m:+.1f}% (target {target:+.0f}%): "
+                                    f"{'met' if m <= target else 'not met'}")
+    return "\n".join(out + [""] + verdicts)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--tasks", default="pick_and_place,corridor3")
+    ap.add_argument("--configs", default=",".join(f"{sw}/{a}" for sw, a in CONFIGS),
+                    help="switching/assist pairs to run (default: all four)")
+    ap.add_argument("--reuse", type=Path, default=None,
+                    help="a previous --json: its rows of the configurations not run now join the table "
+                         "(e.g. re-run only the adaptive ones after changing the learner)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--train", type=int, default=30)
     ap.add_argument("--assisted", type=int, default=50)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
-    jobs = [(t, sw, a, s, args.train, args.assisted) for t in args.tasks.split(",") for s in range(args.seeds)
-            for sw, a in CONFIGS]
+    configs = [tuple(c.split("/")) for c in args.configs.split(",")]
+    unknown = [c for c in configs if c not in CONFIGS]
+    if unknown:
+        ap.error(f"unknown configurations {unknown}; choose from {[f'{sw}/{a}' for sw, a in CONFIGS]}")
+    tasks = args.tasks.split(",")
+    jobs = [(t, sw, a, s, args.train, args.assisted) for t in tasks for s in range(args.seeds)
+            for sw, a in configs]
     with ProcessPoolExecutor(args.workers) as ex:
         rows = list(ex.map(one, *zip(*jobs, strict=True)))
+    if args.reuse is not None:
+        old = json.loads(args.reuse.read_text())
+        old = old["runs"] if isinstance(old, dict) else old
+        rows += [r for r in old if r["task"] in tasks and r["seed"] < args.seeds
+                 and (r["switching"], r["assist"]) not in configs]
     print(table(rows))
     if args.json is not None:
-        args.json.write_text(json.dumps(rows, indent=1))
+        try:
+            commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                    cwd=Path(__file__).parent, check=True).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            commit = None
+        args.json.write_text(json.dumps({"command": "python benchmarks/switching_results.py " + " ".join(sys.argv[1:]),
+                                         "commit": commit, "runs": rows}, indent=1))
     return 0
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from app.learning.gvf import TrueOnlineTD
 from app.control.switching_names import check_switching
+from app.session.switch_hook import SwitchHook
 
 if TYPE_CHECKING:
     from app.session.session import Session
@@ -150,9 +151,9 @@ def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
         raise CheckpointError(f"checkpoint {path}: {e}") from None
     if sw_state and switching != "fixed":
         try:
-            scratch_sw = TrueOnlineTD(session.td.n_features, len(session.joints), 0.1, 0.0, 0.0,
-                                      backend="numpy")
-            scratch_sw.load_state_dict(sw_state)
+            # The strategy's own checks (shapes of its learner) on a scratch hook first.
+            SwitchHook(switching, session.task.lo_rad, session.task.hi_rad, alpha=0.1, lam=0.0,
+                       rate_hz=session.control.rate_hz).load_state_dict(data)
             # An all-NaN v_old is the "never stepped" mark (gvf.py), not damage.
             bad = sorted(k for k, v in sw_state.items() if np.asarray(v).dtype.kind == "f"
                          and not np.isfinite(v).all() and not (k == "v_old" and np.isnan(v).all()))

@@ -129,8 +129,8 @@ class Session:
         self.assist = AssistHook(self.features, task.lo_rad, alpha=learner.alpha / n_active,
                                  lam=learner.lambda_, selection=assist, learn=learn_assist)
         # Which joint a toggle reaches (app/control/switching.py); "fixed" changes nothing.
-        self.switching = SwitchHook(switching, self.features.n_features, len(self.joints),
-                                    alpha=learner.alpha / n_active, lam=learner.lambda_, rate_hz=control.rate_hz)
+        self.switching = SwitchHook(switching, task.lo_rad, task.hi_rad, alpha=learner.alpha, lam=learner.lambda_,
+                                    rate_hz=control.rate_hz)
         self.state = ControllerState()
         self.step_index = 0
         self.fault: str | None = None
@@ -177,10 +177,8 @@ class Session:
         changed). The same name keeps what it learned; another starts afresh."""
         if name == self.switching.name:
             return
-        n_active = self.features.n_active_nominal
-        self.switching = SwitchHook(name, self.features.n_features, len(self.joints),
-                                    alpha=self.learner_settings.alpha / n_active, lam=self.learner_settings.lambda_,
-                                    rate_hz=self.control.rate_hz)
+        self.switching = SwitchHook(name, self.task.lo_rad, self.task.hi_rad, alpha=self.learner_settings.alpha,
+                                    lam=self.learner_settings.lambda_, rate_hz=self.control.rate_hz)
 
     def set_learner(self, settings: LearnerSettings) -> None:
         """Swap learner settings (between steps); gamma changes the cumulant too."""
@@ -191,7 +189,7 @@ class Session:
         )
         self._one_minus_gamma = 1.0 - self.td.gamma
         self.assist.set_learner(s.alpha / self.features.n_active_nominal, s.lambda_)
-        self.switching.set_learner(s.alpha / self.features.n_active_nominal, s.lambda_)
+        self.switching.set_learner(s.alpha, s.lambda_)
         self.learner_settings = s
         if resume:
             self.td.reset_traces()
@@ -207,9 +205,8 @@ class Session:
         self._prev_active = None
         self.assist.reset()
         sw = self.switching
-        self.switching = SwitchHook(sw.name, self.features.n_features, len(self.joints),
-                                    alpha=self.learner_settings.alpha / n_active, lam=self.learner_settings.lambda_,
-                                    rate_hz=self.control.rate_hz)
+        self.switching = SwitchHook(sw.name, self.task.lo_rad, self.task.hi_rad, alpha=self.learner_settings.alpha,
+                                    lam=self.learner_settings.lambda_, rate_hz=self.control.rate_hz)
 
     def clear_fault(self) -> None:
         self.fault = None
@@ -302,7 +299,7 @@ class Session:
         switching = self.switching
         reorders = switching.reorders
         if reorders:
-            switching.learn(self._prev_active, active, learning)
+            switching.learn(q, self.state.attended, learning)
         self._prev_active = active
         self.prediction = pred
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from app.control.switching import SwitchState, adaptive_offer, check_switching, fixed_offer, next_joint
-from app.learning.usage import DEFAULT_HORIZON_S, UsagePredictor
+from app.learning.usage import DEFAULT_USAGE, UsageConfig, UsagePredictor
 
 __all__ = ["SwitchHook"]
 
@@ -22,10 +22,12 @@ __all__ = ["SwitchHook"]
 class SwitchHook:
     """Switching strategy + usage predictions (see the module docstring)."""
 
-    def __init__(self, name: str, n_features: int, n_joints: int, *, alpha: float, lam: float, rate_hz: float,
-                 horizon_s: float = DEFAULT_HORIZON_S) -> None:
+    def __init__(self, name: str, lo_rad: np.ndarray, hi_rad: np.ndarray, *, alpha: float, lam: float,
+                 rate_hz: float, usage: UsageConfig = DEFAULT_USAGE) -> None:
+        """``lo_rad``/``hi_rad``: the controlled joints' effective ranges; ``alpha``: the
+        learner's step size (before the division by the number of active features)."""
         self.name = check_switching(name)
-        self.n_joints = int(n_joints)
+        self.n_joints = int(np.asarray(lo_rad).shape[0])
         self.switch = SwitchState()
         self.reorders = self.name != "fixed"
         """False for ``fixed``: the controller's cyclic toggle is kept as it is (and nothing is
@@ -35,18 +37,17 @@ class SwitchHook:
         self._driven_prev = -1
         self.usage: UsagePredictor | None = None
         if self.name == "adaptive":
-            self.usage = UsagePredictor(n_features, self.n_joints, alpha=alpha, lam=lam,
-                                        horizon_steps=max(1.0, horizon_s * rate_hz))
-
+            self.usage = UsagePredictor(lo_rad, hi_rad, alpha=alpha, lam=lam, rate_hz=rate_hz, config=usage)
 
     @property
     def predictions(self) -> np.ndarray | None:
         return None if self.usage is None else self.usage.predictions
 
-    def learn(self, prev_active: np.ndarray | None, active: np.ndarray, learning: bool) -> None:
-        """Advance the usage predictions (the cumulant: the joint driven at the previous step)."""
+    def learn(self, angles_rad: np.ndarray, attended: int, learning: bool) -> None:
+        """Advance the usage predictions from this step's angles and attended joint (the
+        cumulant: the joint driven at the previous step)."""
         if self.usage is not None:
-            self.usage.step(prev_active, active, self._driven_prev, learning)
+            self.usage.step(angles_rad, attended, self._driven_prev, learning)
 
     def after_step(self, attended: int, user_moving: bool, toggled: bool) -> None:
         """What the user did this step: which joint was driven (for the next cumulant)."""

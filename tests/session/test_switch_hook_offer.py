@@ -13,7 +13,7 @@ class _Usage:
 
 
 def _hook(p: list[float]) -> SwitchHook:
-    h = SwitchHook("adaptive", 64, len(p), alpha=0.1, lam=0.9, rate_hz=30.0)
+    h = SwitchHook("adaptive", np.zeros(len(p)), np.ones(len(p)), alpha=0.1, lam=0.9, rate_hz=30.0)
     h.usage = _Usage(p)  # type: ignore[assignment]
     return h
 

@@ -18,19 +18,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.inputs.user.planners import Plan, home_in, point_at
+from app.inputs.user.planners import _STALL_PLANS, CorridorOpening, Plan, home_in, point_at
 from app.inputs.user.profile import UserModelConfig
 from app.inputs.user.view import MazeView
 
 __all__ = ["CorridorPlanner"]
 
-_STALL_PLANS = 60
-_HEADWAY_RAD = 0.005
 _RES_RAD = 0.002
 _RAY_N = 201
 
 
-class CorridorPlanner:
+class CorridorPlanner(CorridorOpening):
     """The maze planner for ``n >= 2`` joints (see the module docstring)."""
 
     def __init__(self, view: MazeView, cfg: UserModelConfig) -> None:
@@ -103,21 +101,10 @@ class CorridorPlanner:
         n = self.n
         line = v.centerline
         goal = v.target_rad
-        key = v.leg_key
-        new_leg = key != self.leg_key
-        self.leg_key = key
-        if new_leg or (self.banned_ray >= 0 and attended != self.banned_ray // 2):
-            self.banned_ray = -1
-        band = v.half_width_rad - margin_rad
-        forward = 1.0 if v.target == "turn" else -1.0
+        new_leg, band, forward = self._open(attended, margin_rad)
         D, S, L = self._rays(seen)
         d0, s0 = float(D[0, 0]), float(S[0, 0])
-        if new_leg:
-            self.best_progress, self.stalled = -np.inf, 0
-        if forward * s0 > self.best_progress + _HEADWAY_RAD:
-            self.best_progress, self.stalled = forward * s0, 0
-        else:
-            self.stalled += 1
+        self._headway(new_leg, forward, s0)
         others = [j for j in range(n) if j != attended]
         inside = d0 <= band + 0.5 * margin_rad
         if inside:
@@ -128,8 +115,7 @@ class CorridorPlanner:
                     return home_in(seen, goal, v.barrier_tolerance_rad, order, attended, first != attended,
                                    c.aim_fraction)
         if self.stalled >= _STALL_PLANS:
-            aim_pt = point_at(line, float(np.clip(s0 + forward * 0.05, 0.0, line.length)))
-            return home_in(seen, aim_pt, 0.5 * band, [attended, *others], attended, False, c.aim_fraction)
+            return self._unstall(seen, s0, forward, band, [attended, *others], attended)
         if not inside:
             # Back inside first: the shortest axis move that gets a margin inside the band
             # (the attended joint's if no more than 1.5x as long), else the one that gets

@@ -38,7 +38,7 @@ try:
 except ImportError:  # numba not installed: the same scans in plain Python
     _nb = None  # type: ignore[assignment]
 
-__all__ = ["Plan", "WaypointPlanner", "MazePlanner"]
+__all__ = ["Plan", "WaypointPlanner", "MazePlanner", "CorridorOpening"]
 
 # The maze planner's four look-ahead rays (DistanceField.axis_rays order): the
 # joint each moves and its direction.
@@ -85,7 +85,51 @@ class WaypointPlanner:
         return home_in(seen, v.target_rad, v.tolerance_rad, v.order, attended, new_leg, self.cfg.aim_fraction)
 
 
-class MazePlanner:
+class CorridorOpening:
+    """What both maze planners (this module's two-joint one and
+    :class:`~app.inputs.user.planner_nd.CorridorPlanner`) do the same way on every plan:
+    notice a new leg, forget a banned ray once the user has switched joints, keep the
+    headway along the corridor (``stalled``: plans without ``_HEADWAY_RAD`` of it) and,
+    stalled, head for the centreline a little ahead."""
+
+    view: MazeView
+    cfg: UserModelConfig
+    leg_key: object
+    banned_ray: int
+    best_progress: float
+    stalled: int
+
+    def _open(self, attended: int, margin_rad: float) -> tuple[bool, float, float]:
+        """The start of a plan: ``(new_leg, band, forward)``, the band the rod keeps inside
+        and +1 towards the turn barrier, -1 back to the start."""
+        v = self.view
+        key = v.leg_key
+        new_leg = key != self.leg_key
+        self.leg_key = key
+        if new_leg or (self.banned_ray >= 0 and attended != self.banned_ray // 2):
+            self.banned_ray = -1
+        band = v.half_width_rad - margin_rad
+        forward = 1.0 if v.target == "turn" else -1.0
+        return new_leg, band, forward
+
+    def _headway(self, new_leg: bool, forward: float, s0: float) -> None:
+        """Track the furthest point along the corridor (``s0``: arc length now)."""
+        if new_leg:
+            self.best_progress, self.stalled = -np.inf, 0
+        if forward * s0 > self.best_progress + _HEADWAY_RAD:
+            self.best_progress, self.stalled = forward * s0, 0
+        else:
+            self.stalled += 1
+
+    def _unstall(self, seen: np.ndarray, s0: float, forward: float, band: float, order: list[int],
+                 attended: int) -> Plan:
+        """Stalled: home in on the centreline 0.05 rad ahead, one joint at a time in ``order``."""
+        line = self.view.centerline
+        aim_pt = point_at(line, float(np.clip(s0 + forward * 0.05, 0.0, line.length)))
+        return home_in(seen, aim_pt, 0.5 * band, order, attended, False, self.cfg.aim_fraction)
+
+
+class MazePlanner(CorridorOpening):
     """The maze planner (module docstring), remembered for the last inputs: while
     nothing the plan depends on changed (the arm at rest, holding at a barrier) the
     same plan comes out, so it is not worked out again."""
@@ -217,13 +261,7 @@ class MazePlanner:
         c = self.cfg
         line = v.centerline
         goal = v.target_rad
-        key = v.leg_key
-        new_leg = key != self.leg_key
-        self.leg_key = key
-        if new_leg or (self.banned_ray >= 0 and attended != self.banned_ray // 2):
-            self.banned_ray = -1
-        band = v.half_width_rad - margin_rad
-        forward = 1.0 if v.target == "turn" else -1.0
+        new_leg, band, forward = self._open(attended, margin_rad)
         field = self.field
         res = field.res
         lo0, lo1, _inv, nx, ny, dist = self._grid
@@ -235,12 +273,7 @@ class MazePlanner:
             d0, s0 = float(dist[ix * ny + iy]), float(self._arc[ix * ny + iy])
         else:
             d0, s0 = np.inf, 0.0
-        if new_leg:
-            self.best_progress, self.stalled = -np.inf, 0
-        if forward * s0 > self.best_progress + _HEADWAY_RAD:
-            self.best_progress, self.stalled = forward * s0, 0
-        else:
-            self.stalled += 1
+        self._headway(new_leg, forward, s0)
         inside = d0 <= band + 0.5 * margin_rad
         if inside:
             # Home in on the barrier once a one-joint-at-a-time path to it is clear of
@@ -251,8 +284,7 @@ class MazePlanner:
                     return home_in(seen, goal, v.barrier_tolerance_rad, [first, 1 - first], attended,
                                    first != attended, c.aim_fraction)
         if self.stalled >= _STALL_PLANS:
-            aim_pt = point_at(line, float(np.clip(s0 + forward * 0.05, 0.0, line.length)))
-            return home_in(seen, aim_pt, 0.5 * band, [attended, 1 - attended], attended, False, c.aim_fraction)
+            return self._unstall(seen, s0, forward, band, [attended, 1 - attended], attended)
         if inside:
             self.last_wall_d = None
         else:
