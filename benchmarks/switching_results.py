@@ -97,6 +97,24 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out + [""] + verdicts)
 
 
+def load_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of a ``--json`` output (or of the older ``runs.json`` format, whose runs
+    carry the phases ``tpc`` and ``dpcc`` instead of the second phase's numbers)."""
+    data = json.loads(path.read_text())
+    runs = data["runs"] if isinstance(data, dict) else data
+    rows = []
+    for r in runs:
+        if "toggles" not in r and "dpcc" in r:
+            p = r["dpcc"]
+            r = {"task": r["task"], "switching": r["switching"], "assist": r["assist"], "seed": r["seed"],
+                 "completed": r["completed"], "circuits": p["circuits"], "toggles": p["toggles"]["mean"],
+                 "switch_time_s": p["switch_time_s"]["mean"], "time_s": p["time_s"]["mean"],
+                 "contacts": p["contacts"]["mean"], "grasps": p["grasps"]["total"],
+                 "phases": {"tpc": r["tpc"], "dpcc": p}}
+        rows.append(r)
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
@@ -121,9 +139,7 @@ def main() -> int:
     with ProcessPoolExecutor(args.workers) as ex:
         rows = list(ex.map(one, *zip(*jobs, strict=True)))
     if args.reuse is not None:
-        old = json.loads(args.reuse.read_text())
-        old = old["runs"] if isinstance(old, dict) else old
-        rows += [r for r in old if r["task"] in tasks and r["seed"] < args.seeds
+        rows += [r for r in load_rows(args.reuse) if r["task"] in tasks and r["seed"] < args.seeds
                  and (r["switching"], r["assist"]) not in configs]
     print(table(rows))
     if args.json is not None:
