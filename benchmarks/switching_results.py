@@ -27,7 +27,7 @@ import json
 import statistics
 import subprocess
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -134,22 +134,26 @@ def main() -> int:
     if unknown:
         ap.error(f"unknown configurations {unknown}; choose from {[f'{sw}/{a}' for sw, a in CONFIGS]}")
     tasks = args.tasks.split(",")
-    jobs = [(t, sw, a, s, args.train, args.assisted) for t in tasks for s in range(args.seeds)
+    # Seed by seed: a run stopped early still has whole seeds of every task and configuration.
+    jobs = [(t, sw, a, s, args.train, args.assisted) for s in range(args.seeds) for t in tasks
             for sw, a in configs]
+    reused = [] if args.reuse is None else [
+        r for r in load_rows(args.reuse) if r["task"] in tasks and r["seed"] < args.seeds
+        and (r["switching"], r["assist"]) not in configs]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = None
+    rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(args.workers) as ex:
-        rows = list(ex.map(one, *zip(*jobs, strict=True)))
-    if args.reuse is not None:
-        rows += [r for r in load_rows(args.reuse) if r["task"] in tasks and r["seed"] < args.seeds
-                 and (r["switching"], r["assist"]) not in configs]
-    print(table(rows))
-    if args.json is not None:
-        try:
-            commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                    cwd=Path(__file__).parent, check=True).stdout.strip()
-        except (OSError, subprocess.CalledProcessError):
-            commit = None
-        args.json.write_text(json.dumps({"command": "python benchmarks/switching_results.py " + " ".join(sys.argv[1:]),
-                                         "commit": commit, "runs": rows}, indent=1))
+        for fut in as_completed([ex.submit(one, *job) for job in jobs]):
+            rows.append(fut.result())
+            if args.json is not None:  # after every run: what finished survives an interrupted run
+                args.json.write_text(json.dumps({
+                    "command": "python benchmarks/switching_results.py " + " ".join(sys.argv[1:]),
+                    "commit": commit, "runs": rows + reused}, indent=1))
+    print(table(rows + reused))
     return 0
 
 
