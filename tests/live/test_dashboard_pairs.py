@@ -49,11 +49,11 @@ def test_a_chosen_pair_projects_everything_on_its_plane(server: viser.ViserServe
     layers = _layers(chart, q, q + np.array([0.0, 0.05, 0.04]), 2, path)
     n_static = len(chart._static)
     strip, _contact, recent, pred, current, _within = layers[n_static:]
-    np.testing.assert_allclose(current[0], [q[1]]) ; np.testing.assert_allclose(current[1], [q[2]])
-    np.testing.assert_allclose(pred[0], [q[1] + 0.05]); np.testing.assert_allclose(pred[1], [q[2] + 0.04])
+    np.testing.assert_allclose(np.concatenate(current), [q[1], q[2]])
+    np.testing.assert_allclose(np.concatenate(pred), [q[1] + 0.05, q[2] + 0.04])
     np.testing.assert_allclose(np.sort(recent[0]), np.sort(path[:, 1]))
     # the attended joint (wrist, on the y axis) moves along a vertical strip through the point
-    np.testing.assert_allclose(strip[0], [q[1], q[1]]); np.testing.assert_allclose(strip[1], [lo[2], hi[2]])
+    np.testing.assert_allclose(np.concatenate(strip), [q[1], q[1], lo[2], hi[2]])
     # the joint off the plane (shoulder) has no strip
     assert _layers(chart, q, q, 0, path)[n_static][0].size == 0
     # the walls lie half a width from the centreline's projection on this plane
@@ -63,8 +63,10 @@ def test_a_chosen_pair_projects_everything_on_its_plane(server: viser.ViserServe
     for wall in chart.walls:
         d, _ = line.project(wall[:, :2])
         assert d.max() <= layout["half_width_rad"] + 1e-9
-    # a wall contact finds the nearer wall in the plane (not in the full space)
-    assert _layers(chart, q, q, 2, path, touching=True)[n_static + 1][0].size >= 0
+    # a wall contact finds the nearer wall in the plane (it compared 3-D wall points with the
+    # plane's 2-D point and raised)
+    touching = _layers(chart, q, q, 2, path, touching=True)
+    np.testing.assert_allclose(np.concatenate(touching[n_static + 4]), [q[1], q[2]])
     with pytest.raises(ValueError, match="not two of the task's 3 joints"):
         JointSpaceChart(server.gui, layout, pair=(0, 3))
 
@@ -76,7 +78,7 @@ def test_waypoints_in_a_chosen_pair(server: viser.ViserServer) -> None:
     layers = _layers(chart, grip, grip, 3, np.zeros((0, 4)), target="grip")
     n_static = len(chart._static)
     _strip, outside, inside, target = layers[n_static: n_static + 4]
-    np.testing.assert_allclose(target[0], [grip[2]]); np.testing.assert_allclose(target[1], [grip[3]])
+    np.testing.assert_allclose(np.concatenate(target), [grip[2], grip[3]])
     # within tolerance is decided in the full 4-D space: only the waypoints at the grip itself
     at_grip = [n for n, c in layout["waypoints"].items() if np.linalg.norm(np.array(c) - grip) <= 0.0175]
     assert inside[0].size == len(at_grip) and outside[0].size == len(layout["waypoints"]) - len(at_grip)
