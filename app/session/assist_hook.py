@@ -41,7 +41,8 @@ class AssistHook:
         """The strategy's output of the last step (strength, confidence, horizon, target)."""
         self._moved = False
         self._toggled = False
-        """Whether the last command moved a joint / was a toggle (the rest predictor's input)."""
+        """Whether the last command *sent* (after safety) moved a joint / was a toggle (the rest
+        predictor's input; set by :meth:`control` and corrected by :meth:`sent`)."""
         if learn is not False:
             self._ensure_learner()
 
@@ -138,3 +139,13 @@ class AssistHook:
             self._moved = bool(np.any(v != 0.0))
             self._toggled = info.toggled
         return v, state, info
+
+    def sent(self, velocity_rad_s: np.ndarray) -> None:
+        """The command the backend actually got this step (after the safety filter).
+
+        Whether the arm was moved is what was sent, not what was asked: a request the
+        safety filter clamped to zero (a joint at its limit) or a hold on a non-finite
+        command leaves the arm at rest, and the rest predictor must count it as at rest.
+        """
+        if self.learner is not None:
+            self._moved = bool(np.any(np.asarray(velocity_rad_s) != 0.0))

@@ -342,6 +342,7 @@ class Session:
         except BackendError as e:
             self._latch(t, f"write failed: {e}", i)
             return self._record(i, t, user, q, v, zeros, False)
+        self.assist.sent(sent)  # whether the arm was moved: what was sent, not what was asked
         if self._track_tol is not None:  # off in headless runs: nothing to pay there
             before = self._track_prev[2] if self._track_prev is not None else self._zeros_all
             # (reading, time it was taken, command sent now, command in force until then, when)

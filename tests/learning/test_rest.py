@@ -178,3 +178,33 @@ def test_an_assist_checkpoint_without_the_rest_predictor_still_loads() -> None:
     assert not b.rest.w.any()
     with pytest.raises(KeyError):
         b.load_state_dict({k: v for k, v in a.state_dict().items() if k != "rest_w"})
+
+
+def test_a_command_the_safety_filter_stops_is_rest_for_the_rest_predictor() -> None:
+    """The user pushes a joint that sits at its limit: the request is not zero but the
+    safety filter sends zero, the arm does not move, and after the dwell time the rest
+    predictor has seen a dwell (it counts what was sent, not what was asked)."""
+    from app.arms.config import load_arm_config
+    from app.arms.sim import SimulatedArm
+    from app.control.assist import select_assist
+    from app.control.controller import UserInput
+    from app.session.clock import SimClock
+    from app.session.session import Session
+    from app.tasks import load_task
+
+    task = load_task("waypoints")
+    clock = SimClock()
+    arm = load_arm_config("bento_arm")
+    q0 = np.zeros(arm.n_joints)
+    q0[[arm.index(j) for j in task.joints]] = task.start_rad
+    q0[arm.index(task.joints[0])] = task.hi_rad[0]  # the attended joint at its upper limit
+    b = SimulatedArm(arm, clock=clock, initial_rad=q0)
+    b.connect()
+    s = Session(b, task, clock, assist=select_assist("follow"))
+    rest = s.assist.learner.rest
+    for _ in range(70):
+        rec = s.step(UserInput(0.6))  # pushing further up
+        clock.advance(1 / 30)
+        assert rec.requested_rad_s[0] > 0.0 and rec.command_rad_s[0] == 0.0
+    assert s.fault is None
+    assert rest._still >= rest.dwell_steps  # at rest all along: a dwell
