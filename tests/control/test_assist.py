@@ -289,10 +289,11 @@ def test_rest_term_never_slows_a_joint_that_the_gated_eq1_moves_faster_its_way()
 def test_rest_hold_keeps_a_placed_joint_where_the_followed_rest_term_says_it_rests() -> None:
     """Half-trusted rest term (its spread at the scale): joint 2 is at its rest point, and
     the gated Eq. 1 (toward PRED, +0.6 rad/s) would pull it off with the other half; with
-    rest_hold it keeps 1 - rest_hold of that. Not followed (the user heads away): no hold."""
+    rest_hold it keeps 1 - rest_hold of that. Not followed (the user heads away) or barely
+    trusted (c_R below HOLD_MIN_CONFIDENCE): no hold."""
     half = rest_signals(sd=0.05)
     eq1 = (PRED[2] - ANGLES[2]) * 30 * 0.1
-    blended = step("follow", UserInput(0.5), sig=half, rest_k=0.0)[0]
+    blended = step("follow", UserInput(0.5), sig=half, rest_k=0.0, rest_hold=0.0)[0]
     assert blended[2] == pytest.approx(0.5 * eq1)
     held = step("follow", UserInput(0.5), sig=half, rest_k=0.0, rest_hold=1.0)[0]
     assert held[2] == 0.0
@@ -301,6 +302,9 @@ def test_rest_hold_keeps_a_placed_joint_where_the_followed_rest_term_says_it_res
     assert part[2] == pytest.approx(0.75 * 0.5 * eq1)
     away = step("follow", UserInput(-0.5), sig=half, rest_hold=1.0)[0]
     assert_allclose(away, step("follow", UserInput(-0.5), sig=signals(), rest=0.0)[0])
+    # spread 0.2 rad at a scale of 0.05: c_R = 1 / 17 < 0.1
+    faint = step("follow", UserInput(0.5), sig=rest_signals(sd=0.2), rest_k=0.0, rest_hold=1.0)[0]
+    assert faint[2] == pytest.approx((1.0 - 1.0 / 17.0) * eq1)
 
 
 @pytest.mark.parametrize("user", [UserInput(0.0), UserInput(0.04), UserInput(0.5, toggle=True)])

@@ -12,8 +12,8 @@ still has ``rest_lead`` of its way left, so the user need not toggle to it:
 
     V_j = c_R V_j^rest + (1 - c_R) V_j^conf     (V^rest never slower than a same-signed V^conf)
 
-A joint the followed rest term finds already at its rest point (within
-``rest_deadzone_rad``) keeps only ``1 - rest_hold`` of that: the mean future the gated
+A joint the followed rest term (``c_R >= 0.1``) finds already at its rest point (within
+``rest_deadzone_rad``) keeps only ``1 - rest_hold`` of that (on by default): the mean future the gated
 Eq. 1 heads for leans toward the next leg and would pull it off its place.
 
 **The pace term** (``pace`` > 0, off by default: it did not help on the maze). With
@@ -42,7 +42,7 @@ from app.control.assist.confidence import ConfidenceParams, confidence_at, neare
 from app.control.assist.confidence_terms import familiarity_term, spread_term
 from app.control.controller import dpcc_velocity
 
-__all__ = ["FollowParams", "FOLLOW", "pace_velocity"]
+__all__ = ["FollowParams", "FOLLOW", "HOLD_MIN_CONFIDENCE", "pace_velocity"]
 
 
 @dataclass(frozen=True)
@@ -67,9 +67,14 @@ class FollowParams(ConfidenceParams):
     rest_max_ratio: float = param(3.0, 0.0, 10.0, "largest |unattended / attended| speed ratio toward the rest point")
     rest_deadzone_rad: float = param(0.005, 0.0, 0.5,
                                      "a joint this close to its predicted rest is left where the user put it")
-    rest_hold: float = param(0.0, 0.0, 1.0,
+    rest_hold: float = param(1.0, 0.0, 1.0,
                              "a joint the followed rest term finds at its rest point: the gated Eq. 1 that "
                              "would move it is scaled by 1 - this (0: blended like any other joint)")
+
+
+HOLD_MIN_CONFIDENCE = 0.1
+"""``rest_hold`` acts where the followed rest term's confidence ``c_R`` is at least this
+(an untrusted rest prediction changes nothing)."""
 
 
 def pace_velocity(inp: AssistInputs, p: FollowParams) -> tuple[np.ndarray, np.ndarray]:
@@ -161,7 +166,7 @@ def follow_step(inp: AssistInputs, p: FollowParams) -> AssistOutput:
             # Where the followed rest term says a joint is already where the arm will rest
             # (the user put it there), the mean-future Eq. 1 must not pull it off again: on
             # a circuit that turns, the 20-step mean already leans toward the next leg.
-            placed = (cr > 0.0) & (np.abs(rest_target - inp.angles_rad) < p.rest_deadzone_rad)
+            placed = (cr >= HOLD_MIN_CONFIDENCE) & (np.abs(rest_target - inp.angles_rad) < p.rest_deadzone_rad)
             v = np.where(placed, (1.0 - p.rest_hold) * v, v)
         c = np.maximum(c, cr)
         strength = share + (1.0 - share) * strength
