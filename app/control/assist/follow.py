@@ -176,5 +176,6 @@ def follow_step(inp: AssistInputs, p: FollowParams) -> AssistOutput:
 
 FOLLOW = Strategy(
     "follow", "confidence's gated Eq. 1 plus a learned rest term: unattended joints head for where the arm "
-    "will next come to rest, at the user's pace (an optional pace term, off by default)", FollowParams,
+    "will next come to rest, at the user's pace, and a joint already there is held (an optional pace term, "
+    "off by default)", FollowParams,
     follow_step, needs_signals=True)

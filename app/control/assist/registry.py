@@ -33,9 +33,9 @@ ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MUL
 ALIASES: dict[str, tuple[str, dict[str, float]]] = {
     # Eq. 1 at the paper's horizon, gated by the spread of the 120-step return (the long
     # horizon sees a corner coming before the 20-step prediction cuts it), plus the learned
-    # rest term (head for where the arm will next rest, at the user's pace): on the four
-    # tuning layouts, 5 seeds, fewer toggles and fewer contacts than `paper` on each and
-    # never slower (docs/assistance.md). The gate alone (`confidence` with
+    # rest term (head for where the arm will next rest, at the user's pace, and hold a joint
+    # where it will rest): on the four tuning layouts, 5 seeds, fewer toggles and fewer
+    # contacts than `paper` on each and never slower (docs/assistance.md, round 3). The gate alone (`confidence` with
     # sd_horizon_steps=120) has fewer maze contacts but is slower than `paper` on
     # maze_descent and does nothing on waypoint circuits.
     "recommended": ("follow", {}),
