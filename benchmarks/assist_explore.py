@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
-from app.experiment.compare import compare_seed
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's app, not an installed one
+
+from app.experiment.compare import compare_seed  # noqa: E402
 
 
 def parse_variant(text: str) -> tuple[str, str, dict[str, float]]:
