@@ -34,6 +34,7 @@ driven the elbow 0.1 rad, over at least 120 ticks and 140 commands: about 4-5 s)
 
 
 @pytest.mark.slow
+@pytest.mark.exclusive  # real time on the whole machine: a state packet over 0.2 s old is a fault (tests/conftest.py)
 def test_session_drives_the_emulated_arm_through_brachioplexus() -> None:
     start = start_ticks(CFG, load_task("waypoints"))
     port = free_udp_port()
