@@ -18,20 +18,26 @@ ARGV = ["sweep", "--task", "maze", "--grid", "k=0.05,0.1", "--seeds", "2", "--tr
         "--dpcc-circuits", "1", "--workers", "1"]
 
 
+def stored_cells(out: Path) -> list[Path]:
+    """The finished cells' files. (pathlib's glob also matches the hidden ``.tmp-*.json`` a
+    cell is written to before its atomic rename: killed then, it is not a stored cell.)"""
+    return [p for p in (out / "cells").glob("*.json") if not p.name.startswith(".")]
+
+
 def test_resume_after_a_kill(tmp_path: Path) -> None:
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "app", *ARGV, "--out", str(out), "--no-figures"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
-        while not list((out / "cells").glob("*.json")):
+        while not stored_cells(out):
             assert proc.poll() is None, "the sweep ended before a cell was stored"
             assert time.monotonic() < deadline, "no cell stored within 240 s"
             time.sleep(0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its pool, as a crash or an OOM kill would
         proc.wait()
-    stored = len(list((out / "cells").glob("*.json")))
+    stored = len(stored_cells(out))
     assert 1 <= stored < 4
     assert not (out / "results.csv").exists()
 
@@ -39,7 +45,7 @@ def test_resume_after_a_kill(tmp_path: Path) -> None:
     assert code == 0
     doc = json.loads(stdout)
     assert (doc["skipped"], doc["ran"], doc["cells"]) == (stored, 4 - stored, 4)
-    assert len(list((out / "cells").glob("*.json"))) == 4
+    assert len(stored_cells(out)) == 4
     assert not list((out / "cells").glob(".tmp-*"))
     assert (out / "bars.png").exists()  # one axis: bars with intervals
 
