@@ -125,6 +125,9 @@ class SimulatedArm(ArmBackend):
             if self._moving:  # at rest (often: one joint at a time moves, many steps none) nothing moves
                 # Only the joints with a nonzero velocity move (most steps one): on plain floats,
                 # the operations of ``min(max(q + v dt, lo), hi)`` on the arrays, joint by joint.
+                # (A joint at rest is not re-clamped: one set outside the limits directly, as a
+                # test may, stays there until it moves; safety and the session's sanity check
+                # see it.)
                 q = self.angles_rad.copy()
                 lo_f, hi_f = self._lo_f, self._hi_f
                 for j, v_j in enumerate(self._v_f):

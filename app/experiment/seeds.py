@@ -21,6 +21,8 @@ would be counted twice in every mean), and ``bare="count"`` with 0 (no seed at a
 
 from __future__ import annotations
 
+from collections import Counter
+
 from typing import Literal
 
 __all__ = ["parse_seeds"]
@@ -66,7 +68,7 @@ def parse_seeds(text: str, *, bare: Literal["count", "seed"] = "count",
         if not part.strip():
             raise ValueError(f"{option}: an empty item in {text!r}")
         seeds += _item(part.strip(), option, text)
-    twice = sorted({x for x in seeds if seeds.count(x) > 1})
+    twice = sorted(x for x, n in Counter(seeds).items() if n > 1)
     if twice:
         raise ValueError(f"{option}: {text!r} names seed(s) {twice} more than once")
     return tuple(seeds)

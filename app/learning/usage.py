@@ -148,6 +148,11 @@ class UsagePredictor:
     def set_learner(self, alpha: float, lam: float) -> None:
         self.td.set_params(alpha=alpha / self.n_active_nominal, lam=lam)
 
+    def break_stream(self) -> None:
+        """Learn no transition from the last state to the next (a fault's gap, a backend
+        swap): the next step starts a new stream. The traces are kept, as the session's are."""
+        self._prev = None
+
     def reset_traces(self) -> None:
         """Forget the eligibility traces and the previous state (the next step starts a stream)."""
         self.td.reset_traces()

@@ -180,6 +180,8 @@ def _run(args: argparse.Namespace, api_sock: socket.socket, supervisor: Supervis
                 refused.append(True)
                 return _error(f"{e} (move it away or choose another --checkpoint)")
             print(f"resumed the learner from {ckpt} (step {meta.get('step')})", flush=True)
+            if "switching_reset" in meta:
+                print(f"note: {meta['switching_reset']}", flush=True)
         if supervisor.stopping.is_set():
             return supervisor.exit_code
         loop.start()

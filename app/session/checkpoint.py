@@ -149,6 +149,14 @@ def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
         check_switching(switching)
     except ValueError as e:
         raise CheckpointError(f"checkpoint {path}: {e}") from None
+    if sw_state and "prev_state" not in sw_state:
+        # Saved before the usage learner had its own state (it learned on the session's
+        # features, another feature space): its weights cannot be carried over. Everything
+        # else loads; the strategy is restored and its predictions start afresh (meta says so).
+        data = {k: v for k, v in data.items() if not k.startswith("switch_")}
+        sw_state = {}
+        meta["switching_reset"] = ("usage predictions saved by an earlier version (on the session's features) "
+                                   "do not fit the usage learner's own state: they start afresh")
     if sw_state and switching != "fixed":
         try:
             # The strategy's own checks (shapes of its learner) on a scratch hook first.
@@ -163,7 +171,7 @@ def load_checkpoint(session: Session, path: str | Path) -> dict[str, Any]:
             raise CheckpointError(f"checkpoint {path}: switching predictions do not fit ({e})") from None
     session.set_learner(learner)
     session.td.load_state_dict(state)
-    if sw_state and switching != "fixed":
+    if switching != "fixed" and (sw_state or "switching_reset" in meta):
         session.set_switching(switching)
     session.switching.load_state_dict(data)
     session.assist.finish_load(assist_state)

@@ -230,6 +230,7 @@ class Session:
                       learn_assist=self.assist.force_learn or None, switching=self.switching.name)
         new.td.load_state_dict(self.td.state_dict())
         new.switching.load_state_dict(self.switching.state_dict())
+        new.switching.break_stream()  # no usage transition across the swap either
         new.assist.finish_load(new.assist.prepare_load(self.assist.state_dict()))
         new.features.traces = self.features.traces
         return new
@@ -241,6 +242,7 @@ class Session:
             self.events.append(SessionEvent("fault", t_s, step, reason))
         # Learn no transition across the gap: the next good step starts a new stream.
         self._prev_active = None
+        self.switching.break_stream()
         self._track_prev = None
         try:
             self.backend.hold()

@@ -82,11 +82,21 @@ class SwitchHook:
         if self.usage is not None:
             self.usage.reset_traces()
 
+    def break_stream(self) -> None:
+        """No usage transition across a gap (a fault, a backend swap): see
+        :meth:`UsagePredictor.break_stream`; the joint driven before the gap is forgotten."""
+        self._driven_prev = -1
+        if self.usage is not None:
+            self.usage.break_stream()
+
     # -- checkpoints: keys prefixed "switch_" in the session's checkpoint ---------------
     def state_dict(self) -> dict[str, np.ndarray]:
         if self.usage is None:
             return {}
-        return {f"switch_{k}": v for k, v in self.usage.state_dict().items()}
+        out = {f"switch_{k}": v for k, v in self.usage.state_dict().items()}
+        # The joint driven at the last step: the next transition's cumulant.
+        out["switch_driven_prev"] = np.array([self._driven_prev], dtype=np.int64)
+        return out
 
     def load_state_dict(self, data: dict[str, np.ndarray]) -> None:
         """Restore the ``switch_*`` arrays of a checkpoint (none: nothing changes);
@@ -94,7 +104,11 @@ class SwitchHook:
         sub = {k[len("switch_"):]: v for k, v in data.items() if k.startswith("switch_")}
         if not sub or self.usage is None:
             return
+        dp = np.asarray(sub.pop("driven_prev", [-1]))
+        if dp.shape != (1,) or dp.dtype.kind not in "iu" or not -1 <= int(dp[0]) < self.n_joints:
+            raise ValueError(f"driven_prev must be one joint index in [-1, {self.n_joints})")
         try:
             self.usage.load_state_dict(sub)
         except KeyError as e:
             raise ValueError(f"missing {e.args[0]!r}") from None
+        self._driven_prev = int(dp[0])

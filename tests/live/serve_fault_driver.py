@@ -186,11 +186,14 @@ def main() -> int:
         # Running, not only answering: the loop has made READY_STEPS steps (0.3 s at 30 Hz)
         # and the dashboard, when there is one, has updated once.
         deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline:
+        while True:
             loop, dash = captured.get("loop"), captured.get("dashboard")
             if (loop is not None and loop.snapshot.step >= READY_STEPS
                     and (dash is None or dash.ticks > 0)):
                 break
+            if time.monotonic() >= deadline:  # say so: the test then reports the real cause
+                log("not-ready", time.monotonic())
+                return
             time.sleep(0.01)  # polling the loop's snapshot (serve's own real-time threads)
         log("ready", time.monotonic())
         if part in ("none", "hang-stop") or part.startswith("viser-start"):

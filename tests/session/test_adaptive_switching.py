@@ -163,3 +163,74 @@ def test_the_switching_strategy_can_be_swapped_between_steps() -> None:
     for _ in range(60):  # still steps, toggling cyclically
         s.step(user.act(s.angles, s.state.attended))
         clock.advance(DT)
+
+
+def test_a_fault_and_a_backend_swap_break_the_usage_stream() -> None:
+    """No usage transition is learned across a gap: after a fault's latch, and in the session
+    a backend swap builds, the usage learner starts a new stream (as the session's own)."""
+    s, clock = _adaptive_session()
+    user = ScriptedUser(s.task)  # type: ignore[arg-type]
+    for _ in range(300):
+        s.step(user.act(s.angles, s.state.attended))
+        clock.advance(DT)
+    usage = s.switching.usage
+    assert usage is not None and usage._prev is not None
+    new = s.with_backend(s.backend)
+    assert new.switching.usage is not None and new.switching.usage._prev is None
+    np.testing.assert_array_equal(new.switching.usage.td.w, usage.td.w)
+    s._latch(clock.now(), "test fault", 300)
+    assert s._prev_active is None and usage._prev is None and s.switching._driven_prev == -1
+
+
+def test_a_resume_continues_the_usage_cumulant_of_the_last_step(tmp_path) -> None:
+    """The joint driven at the checkpoint's last step is the next transition's cumulant: it
+    is saved and restored (and refused when it names no joint)."""
+    from app.session.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+
+    a, clock = _adaptive_session()
+    user = ScriptedUser(a.task)  # type: ignore[arg-type]
+    for _ in range(400):
+        a.step(user.act(a.angles, a.state.attended))
+        clock.advance(DT)
+        if a.switching._driven_prev >= 0:
+            break
+    assert a.switching._driven_prev >= 0
+    save_checkpoint(a, tmp_path / "c.npz")
+    b, _ = _adaptive_session()
+    load_checkpoint(b, tmp_path / "c.npz")
+    assert b.switching._driven_prev == a.switching._driven_prev
+    with np.load(tmp_path / "c.npz") as z:
+        data = {k: z[k] for k in z.files}
+    data["switch_driven_prev"] = np.array([7], dtype=np.int64)
+    np.savez(tmp_path / "bad.npz", **data)
+    c, _ = _adaptive_session()
+    with pytest.raises(CheckpointError, match="driven_prev must be one joint index"):
+        load_checkpoint(c, tmp_path / "bad.npz")
+
+
+def test_a_checkpoint_of_the_earlier_usage_layout_loads_with_fresh_usage_predictions(tmp_path) -> None:
+    """Usage weights saved before the usage learner had its own state (no ``switch_prev_state``;
+    weights over the session's features) cannot be carried over: the learner and the strategy
+    load, the usage predictions start afresh, and the returned meta says why."""
+    from app.session.checkpoint import load_checkpoint, save_checkpoint
+
+    a, clock = _adaptive_session()
+    user = ScriptedUser(a.task)  # type: ignore[arg-type]
+    for _ in range(300):
+        a.step(user.act(a.angles, a.state.attended))
+        clock.advance(DT)
+    save_checkpoint(a, tmp_path / "c.npz")
+    with np.load(tmp_path / "c.npz") as z:
+        data = {k: z[k] for k in z.files if not k.startswith("switch_")}
+    n = a.td.w.shape[0]  # the earlier layout: weights over the session's own features
+    data.update(switch_w=np.ones((n, 3)), switch_e=np.zeros((n, 3)), switch_v_old=np.zeros(3))
+    np.savez(tmp_path / "old.npz", **data)
+    task, clock2 = task_from_dict(LAYOUT), SimClock()
+    arm = SimulatedArm(CFG, clock=clock2, initial_rad=np.zeros(CFG.n_joints))
+    arm.connect()
+    b = Session(arm, task, clock2, control=ControlSettings(mode="tpc"))
+    meta = load_checkpoint(b, tmp_path / "old.npz")
+    assert "switching_reset" in meta
+    assert b.switching.name == "adaptive" and b.switching.usage is not None
+    assert not np.abs(b.switching.usage.td.w).any()
+    np.testing.assert_array_equal(b.td.w, a.td.w)

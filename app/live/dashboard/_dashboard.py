@@ -311,7 +311,7 @@ class Dashboard:
             self._trail_count += 1
             if self._trail_count % 2:  # the 3-D trail at half the trace rate
                 self.scene.set_trail(self._path, self.scene.urdf_cfg(snap.angles_all_rad))
-        if self._pair_wanted != self.joint_space.pair:
+        if self.pair_chooser is not None and self._pair_wanted != self.joint_space.pair:
             self._show_pair(self._pair_wanted)
         if now >= due["space"]:
             due["space"] = now + 2.0 / self.update_hz

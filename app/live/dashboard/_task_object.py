@@ -6,7 +6,8 @@ object (:mod:`app.tasks.waypoints`). The task reports whether it is ``carrying``
 which leg it is on; from those and the layout this says where the scene draws the
 object. The task itself has no object position (it is scored in joint space): the
 object is where the tool tip is at the gripping waypoint, moves with the tip while it
-is carried and stays where it was released until the next circuit's pick-up leg.
+is carried and stays where it was released until the next circuit starts (then it is
+drawn back at the pick-up).
 """
 
 from __future__ import annotations
@@ -43,6 +44,6 @@ def object_place(layout: Mapping[str, Any], progress: Mapping[str, Any]) -> Obje
     if progress.get("carrying"):
         return ("hand", None)
     leg = int(progress.get("leg", -1))
-    if leg > release:  # released in this circuit: it stays until the next circuit's pick-up
+    if leg > release:  # released in this circuit: it stays until the next circuit starts
         return ("placed", str(names[release]["to"]))
     return ("pick", str(names[close]["to"]))
