@@ -208,6 +208,9 @@ def retype(inp: object, text: str, *, enter: bool, key_delay_ms: float = 100) ->
     inp.click()  # type: ignore[attr-defined]
     inp.press("Control+a")  # type: ignore[attr-defined]
     inp.press("Backspace")  # type: ignore[attr-defined]
+    # Cleared, as a person sees before typing. (The dashboard's sync once put the old value
+    # back into a field just cleared, "3025" then typed: fixed in _fields.TypedField.sync.)
+    assert wait_for(lambda: inp.input_value() == "", 2.0), inp.input_value()  # type: ignore[attr-defined]
     inp.press_sequentially(text, delay=key_delay_ms)  # type: ignore[attr-defined]
     if enter:
         time.sleep(key_delay_ms / 1e3)  # a person's pause before Enter: part of the typing under test
@@ -550,7 +553,9 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
         t_circuit_start = time.monotonic()
         assert wait_for(lambda: loop.plan is not None and loop.plan.circuits_done >= 1, 120.0, 0.2)
         t_first_done = time.monotonic()
-        assert loop.snapshot.mode == "dpcc"
+        # The plan (live) counts the circuit on the tick that switches the mode; the
+        # snapshot read here is published after that tick.
+        assert wait_for(lambda: loop.snapshot.mode == "dpcc", 5.0), loop.snapshot.mode
         # A fault in the assisted circuit: the red banner explains, the Reset button clears it.
         system.loop.call(lambda: system.loop.backend.inject_fault("nan"))
         assert wait_for(lambda: loop.snapshot.fault is not None, 5.0)

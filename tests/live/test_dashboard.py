@@ -4,6 +4,8 @@ hindsight ideal outcomes, Table-I statistics)."""
 
 from __future__ import annotations
 
+import math
+
 import time
 from collections.abc import Callable, Iterator
 from functools import partial
@@ -318,3 +320,27 @@ def test_joint_space_axes_are_equal_and_fit_a_flat_maze() -> None:
     xs, ys = dot_text("12", 0.0, 0.0, 0.01)
     assert len(xs) == 8 + 11 and xs.min() == 0.0 and ys.max() == pytest.approx(0.04)
     assert xs.max() == pytest.approx(0.06)  # the second digit starts 4 pitches right
+
+
+def test_the_sync_leaves_an_edit_whose_callback_has_not_run_yet(running: tuple[ControlLoop, Dashboard]) -> None:
+    """viser updates a field's value, then runs its callback on another thread: a sync pass
+    between the two must not put the loop's value back into a field the person just cleared
+    (it did once: "30" back in the cleared rate field, then "3025" typed)."""
+    loop, dash = running
+    c = dash.controls
+    rate = c.typed["rate_hz"]
+    before = read_settings(loop)["rate_hz"]
+    rate._quiet.active = True  # the person's clear has reached the field; its callback has not run
+    try:
+        rate.text.value = ""
+    finally:
+        rate._quiet.active = False
+    c.sync()
+    assert rate.text.value == ""
+    _type(rate, "25")  # the callbacks run: pending, then committed
+    rate.commit()
+    assert read_settings(loop)["rate_hz"] == 25.0 and rate.state == "applied"
+    apply_settings(loop, {"rate_hz": before})  # set elsewhere (the API), after the quiet time
+    rate.last_edit_s = -math.inf
+    c.sync()
+    assert float(rate.text.value) == before and rate.state == "idle"

@@ -105,6 +105,9 @@ class TypedField:
                                      hint=f"{hint} Range {spec.range_text()}. Enter (or a pause) applies it.".strip())
             self.marker = gui.add_html(self._marker_html(), visible=False)
         self.text.on_update(self._on_key)
+        self._shown_text = str(self.text.value)
+        """The text the dashboard last put in the field or took from it (a commit): a field
+        holding anything else has an edit whose update callback has not run yet."""
         self.form.on_submit(lambda _e: self.commit())
 
     # -- display ----------------------------------------------------------------------
@@ -147,6 +150,7 @@ class TypedField:
                 self._timer = None
         with self._lock:
             raw = str(self.text.value)
+            self._shown_text = raw
             if raw == self.committed_text and self.state in ("applied", "refused"):
                 return  # Enter after the pause already committed it: nothing new
             self.committed_text = raw
@@ -184,6 +188,11 @@ class TypedField:
         value = float(self.read(settings))
         if self.state == "refused" and self._refused_at_value is not None and value == self._refused_at_value:
             return
+        if self.state != "refused" and str(self.text.value) != self._shown_text:
+            # The person's edit reached the field before its callback ran (viser runs it on
+            # another thread): theirs, not to be overwritten (it showed as "30" put back into
+            # a field just cleared, then "3025" typed).
+            return
         try:
             shown = float(str(self.text.value).strip())
         except ValueError:
@@ -196,6 +205,6 @@ class TypedField:
             text.value = format_value(value)
         finally:
             self._quiet.active = False
-        self.committed_text = self.text.value
+        self.committed_text = self._shown_text = str(self.text.value)
         self.state = "idle"  # set elsewhere (the API): the old marker no longer applies
         self.marker.visible = False
