@@ -24,7 +24,7 @@ from app.control.assist.base import AssistInputs, AssistOutput, AssistParams, St
 from app.control.assist.confidence_terms import error_term, familiarity_term, spread_term, with_threshold
 from app.control.controller import dpcc_velocity
 
-__all__ = ["ConfidenceParams", "CONFIDENCE", "confidence_at"]
+__all__ = ["ConfidenceParams", "CONFIDENCE", "confidence_at", "paper_horizon_confidence"]
 
 
 @dataclass(frozen=True)
@@ -59,12 +59,18 @@ def nearest_horizon(horizons: tuple[int, ...], steps: np.ndarray) -> np.ndarray:
     return np.abs(h[None, :] - np.asarray(steps, dtype=np.float64)[:, None]).argmin(axis=1)
 
 
-def confidence_step(inp: AssistInputs, p: ConfidenceParams) -> AssistOutput:
-    s = inp.settings
+def paper_horizon_confidence(inp: AssistInputs, p: ConfidenceParams) -> np.ndarray:
+    """:func:`confidence_at` at the bank horizon nearest the paper's prediction (Eq. 1's
+    horizon): the gate of ``confidence`` and ``follow``."""
     n = inp.angles_rad.shape[0]
     h_ix = (np.zeros(n, dtype=np.int64) if inp.signals is None
             else nearest_horizon(inp.signals.horizons_steps, inp.paper_horizon_steps))
-    c = confidence_at(inp, p, h_ix)
+    return confidence_at(inp, p, h_ix)
+
+
+def confidence_step(inp: AssistInputs, p: ConfidenceParams) -> AssistOutput:
+    s = inp.settings
+    c = paper_horizon_confidence(inp, p)
     v = c * (p.gain * dpcc_velocity(inp.prediction_rad, inp.angles_rad, s.rate_hz, s.k))
     strength = np.minimum(c * p.gain, 1.0)
     return AssistOutput(v, strength, c, np.asarray(inp.paper_horizon_steps, dtype=np.float64), inp.prediction_rad)

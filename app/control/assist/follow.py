@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.control.assist.base import AssistInputs, AssistOutput, Strategy, param
-from app.control.assist.confidence import ConfidenceParams, confidence_at, nearest_horizon
+from app.control.assist.confidence import ConfidenceParams, nearest_horizon, paper_horizon_confidence
 from app.control.assist.confidence_terms import familiarity_term, spread_term
 from app.control.controller import dpcc_velocity
 
@@ -142,10 +142,7 @@ def pick(eq1: np.ndarray, pace: np.ndarray) -> np.ndarray:
 
 def follow_step(inp: AssistInputs, p: FollowParams) -> AssistOutput:
     s = inp.settings
-    n = inp.angles_rad.shape[0]
-    h_ix = (np.zeros(n, dtype=np.int64) if inp.signals is None
-            else nearest_horizon(inp.signals.horizons_steps, inp.paper_horizon_steps))
-    c = confidence_at(inp, p, h_ix)
+    c = paper_horizon_confidence(inp, p)
     eq1 = dpcc_velocity(inp.prediction_rad, inp.angles_rad, s.rate_hz, s.k)
     if p.pace > 0.0:
         pv, _ = pace_velocity(inp, p)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.inputs.user.planners import _STALL_PLANS, CorridorOpening, Plan, home_in, point_at
+from app.inputs.user.planners import _STALL_PLANS, CorridorOpening, Plan, escape_move, home_in, point_at
 from app.inputs.user.profile import UserModelConfig
 from app.inputs.user.view import MazeView
 
@@ -121,20 +121,7 @@ class CorridorPlanner(CorridorOpening):
             # (the attended joint's if no more than 1.5x as long), else the one that gets
             # furthest back towards the middle.
             near = max(2, int(0.12 / _RES_RAD))
-            Dn = D[:, :near]
-            safe = Dn <= max(band - margin_rad, 0.5 * band)
-            reach = np.where(safe.any(axis=1), safe.argmax(axis=1), near)
-            m_att = 2 * attended + int(reach[2 * attended + 1] < reach[2 * attended])
-            if reach.min() < near:
-                m_best = int(np.argmin(reach))
-                if reach[m_att] <= 1.5 * reach[m_best]:
-                    m_best = m_att
-                i_to = int(reach[m_best])
-            else:
-                i_near = Dn.argmin(axis=1)
-                best = d0 - D[np.arange(2 * n), i_near]
-                m_best = int(np.argmax(best))
-                i_to = int(i_near[m_best])
+            m_best, i_to = escape_move(D[:, :near], near, d0, band, margin_rad, attended)
             if i_to > 0:
                 j = m_best // 2
                 self.banned_ray = m_best ^ 1

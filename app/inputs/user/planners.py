@@ -38,11 +38,10 @@ try:
 except ImportError:  # numba not installed: the same scans in plain Python
     _nb = None  # type: ignore[assignment]
 
-__all__ = ["Plan", "WaypointPlanner", "MazePlanner", "CorridorOpening"]
+__all__ = ["Plan", "WaypointPlanner", "MazePlanner", "CorridorOpening", "escape_move"]
 
 # The maze planner's four look-ahead rays (DistanceField.axis_rays order): the
 # joint each moves and its direction.
-_RAYS = np.arange(4)
 _RAY_SIGN = np.array([1.0, -1.0, 1.0, -1.0])
 _RAY_SIGN_F = (1.0, -1.0, 1.0, -1.0)
 _STALL_PLANS = 60
@@ -83,6 +82,31 @@ class WaypointPlanner:
         new_leg = key != self._leg_key
         self._leg_key = key
         return home_in(seen, v.target_rad, v.tolerance_rad, v.order, attended, new_leg, self.cfg.aim_fraction)
+
+
+def escape_move(near_rays: np.ndarray, near: int, d0: float, band: float, margin_rad: float,
+                attended: int) -> tuple[int, int]:
+    """Back inside a corridor's band: which axis ray to take and how many samples along it.
+
+    ``near_rays`` is the distance to the centreline along each axis ray (rows ``2 j`` and
+    ``2 j + 1``: joint ``j`` up and down), its first ``near`` samples (``near`` also marks
+    "not within them"); ``d0`` the distance here. The shortest move that gets a margin
+    inside the band (the attended joint's if it is no more than 1.5x as long); if no ray
+    gets there, the one that gets furthest back towards the middle. Shared by the 2-D and
+    the N-joint maze planners.
+    """
+    safe = near_rays <= max(band - margin_rad, 0.5 * band)
+    reach = np.where(safe.any(axis=1), safe.argmax(axis=1), near)
+    m_att = 2 * attended + int(reach[2 * attended + 1] < reach[2 * attended])
+    if reach.min() < near:
+        m_best = int(np.argmin(reach))
+        if reach[m_att] <= 1.5 * reach[m_best]:
+            m_best = m_att
+        return m_best, int(reach[m_best])
+    i_near = near_rays.argmin(axis=1)
+    best = d0 - near_rays[np.arange(near_rays.shape[0]), i_near]
+    m_best = int(np.argmax(best))
+    return m_best, int(i_near[m_best])
 
 
 class CorridorOpening:
@@ -295,20 +319,8 @@ class MazePlanner(CorridorOpening):
             # middle) and drive it there.
             near = self._near
             Dn = self._near_rays(ix, iy) if on_grid else np.full((4, near), np.inf)
-            safe = Dn <= max(band - margin_rad, 0.5 * band)
-            reach = np.where(safe.any(axis=1), safe.argmax(axis=1), near)
-            m_att = 2 * attended + int(reach[2 * attended + 1] < reach[2 * attended])
             self.last_wall_d = d0
-            if reach.min() < near:
-                m_best = int(np.argmin(reach))
-                if reach[m_att] <= 1.5 * reach[m_best]:
-                    m_best = m_att
-                i_to = int(reach[m_best])
-            else:
-                i_near = Dn.argmin(axis=1)
-                best = d0 - Dn[_RAYS, i_near]
-                m_best = int(np.argmax(best))
-                i_to = int(i_near[m_best])
+            m_best, i_to = escape_move(Dn, near, d0, band, margin_rad, attended)
             if i_to > 0:
                 j = m_best // 2
                 self.banned_ray = m_best ^ 1
