@@ -33,3 +33,5 @@ class AssistSignals(NamedTuple):
     """Chance that the user gets to that rest with few toggles (a direct stretch, not a staircase)."""
     rest_count: float = 0.0
     """How often the rest predictor has learned from states like this one (mean tile count)."""
+    arm: int = -1
+    """The ingredient the learned arbiter chose for this stretch (:mod:`app.learning.arbiter`; -1: none)."""

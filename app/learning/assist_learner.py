@@ -11,7 +11,10 @@ session's own GVFs (``phi_{t-1} -> phi_t``, the paper's features):
 * a :class:`~app.learning.surprise.RecentError` of every bank GVF: how wrong the
   predictions have been lately;
 * a :class:`~app.learning.rest.RestPredictor`: where the arm will next come to rest,
-  how many toggles the user makes until then, and how sure that is.
+  how many toggles the user makes until then, and how sure that is;
+* an :class:`~app.learning.arbiter.IngredientArbiter`: which assistance ingredient to use
+  for the stretch in progress, learned from the toggles (only while an arbitrating
+  strategy is in control: given an :class:`~app.learning.arbiter.ArbiterPolicy`).
 
 :meth:`AssistLearner.step` returns them as :class:`AssistSignals`, the confidence
 inputs of :mod:`app.control.assist`. Pure numpy, no I/O; checkpointable.
@@ -25,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from app.core.signals import AssistSignals
+from app.learning.arbiter import ArbiterPolicy, IngredientArbiter
 from app.learning.bank import DEFAULT_HORIZONS_STEPS, GVFBank
 from app.learning.rest import RestPredictor
 from app.learning.surprise import RecentError
@@ -81,18 +85,22 @@ class AssistLearner:
         self.rest = RestPredictor(n_j, dwell_steps=config.rest_dwell_steps, n_tilings=config.rest_tilings,
                                   width=config.rest_width, alpha=config.rest_alpha,
                                   few_toggles=config.rest_few_toggles)
+        self.arbiter = IngredientArbiter(n_j, dwell_steps=config.rest_dwell_steps)
         self.signals = AssistSignals(self.bank.horizons_steps, self.bank.predictions.copy(),
                                      np.zeros(self.bank.shape), np.zeros(self.bank.shape), 0.0)
 
     def step(self, prev_active: np.ndarray | None, active: np.ndarray, angles_rad: np.ndarray,
              visit_inputs: np.ndarray, *, learning: bool = True, moved: bool = True,
-             toggled: bool = False) -> AssistSignals:
+             toggled: bool = False, attended: int = 0, signal: float = 0.0,
+             sent_rad_s: np.ndarray | None = None, policy: ArbiterPolicy | None = None) -> AssistSignals:
         """Learn ``prev_active -> active`` (angles at the new step) and return the signals.
 
         ``visit_inputs`` are the counting coder's inputs in [0, 1] (normalised angles and
         traces). ``moved``: the last command moved a joint (False: the arm rested);
         ``toggled``: the user toggled at the last step (both for the rest predictor).
-        Without a previous step or with learning off, nothing is learned.
+        ``attended``, ``signal``, ``sent_rad_s``: the last step's attended joint, the user's
+        signal and the command sent; ``policy``: the arbitrating strategy's (None: the
+        arbiter is idle). Without a previous step or with learning off, nothing is learned.
         """
         vis = self.visits.active(visit_inputs)
         x01 = visit_inputs[: self.bank.n_joints]
@@ -100,6 +108,9 @@ class AssistLearner:
                        learning=learning and prev_active is not None)
         rest_tiles = self.rest.features(x01)  # the dwells may just have moved on
         rest_rad, rest_direct, rest_sd, rest_count = self.rest.predict(rest_tiles)
+        arm = self.arbiter.step(self.rest.dwells, moved=moved, toggled=toggled, attended=attended, signal=signal,
+                                sent_rad_s=np.zeros(self.bank.n_joints) if sent_rad_s is None else sent_rad_s,
+                                policy=policy, learning=learning and prev_active is not None)
         shape = self.bank.shape
         if learning and prev_active is not None:
             p = self.bank.update(prev_active, angles_rad, active)
@@ -113,20 +124,20 @@ class AssistLearner:
             err = self.error.error_rad
         self.signals = AssistSignals(self.bank.horizons_steps, p, np.sqrt(var).reshape(shape),
                                      err.reshape(shape), self.visits.mean_count(vis), rest_rad, rest_sd,
-                                     rest_direct, rest_count)
+                                     rest_direct, rest_count, arm)
         return self.signals
 
     def state_dict(self) -> dict[str, np.ndarray]:
         out: dict[str, np.ndarray] = {}
         for prefix, part in (("bank", self.bank), ("variance", self.variance), ("visits", self.visits),
-                             ("error", self.error), ("rest", self.rest)):
+                             ("error", self.error), ("rest", self.rest), ("arbiter", self.arbiter)):
             out.update({f"{prefix}_{k}": v for k, v in part.state_dict().items()})
         return out
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         for prefix, part in (("bank", self.bank), ("variance", self.variance), ("visits", self.visits),
-                             ("error", self.error), ("rest", self.rest)):
+                             ("error", self.error), ("rest", self.rest), ("arbiter", self.arbiter)):
             sub = {k[len(prefix) + 1:]: v for k, v in state.items() if k.startswith(prefix + "_")}
-            if prefix == "rest" and not sub:
-                continue  # a checkpoint from before the rest predictor: it starts fresh
+            if prefix in ("rest", "arbiter") and not sub:
+                continue  # a checkpoint from before the rest predictor / the arbiter: it starts fresh
             part.load_state_dict(sub)

@@ -17,6 +17,7 @@ import numpy as np
 from app.control.assist import AssistOutput, AssistSelection, assist_step, select_assist
 from app.control.controller import ControllerState, StepInfo, UserInput, control_step
 from app.control.settings import ControlSettings
+from app.learning.arbiter import ArbiterPolicy
 from app.learning.assist_learner import AssistLearner, AssistLearnerConfig, AssistSignals
 from app.learning.features import FeatureVector
 
@@ -28,12 +29,15 @@ class AssistHook:
 
     def __init__(self, features: FeatureVector, lo_rad: np.ndarray, *, alpha: float, lam: float,
                  selection: AssistSelection | None = None, learn: bool | None = None,
-                 config: AssistLearnerConfig | None = None) -> None:
+                 config: AssistLearnerConfig | None = None, used: np.ndarray | None = None) -> None:
         self.features = features
         self.lo_rad = np.asarray(lo_rad, dtype=np.float64).copy()
         self.alpha, self.lam = alpha, lam
         self.config = config if config is not None else AssistLearnerConfig()
         self.force_learn = bool(learn)
+        self.used = None if used is None else np.asarray(used, dtype=np.int64).copy()
+        """Where the controlled joints are in the whole arm's command that :meth:`sent` gets
+        (None: that command is the controlled joints' own)."""
         self.selection = selection if selection is not None else select_assist("paper")
         self.learner: AssistLearner | None = None
         self.signals: AssistSignals | None = None
@@ -43,6 +47,14 @@ class AssistHook:
         self._toggled = False
         """Whether the last command *sent* (after safety) moved a joint / was a toggle (the rest
         predictor's input; set by :meth:`control` and corrected by :meth:`sent`)."""
+        self._attended = 0
+        self._signal = 0.0
+        self._sent: np.ndarray | None = None
+        self._policy: ArbiterPolicy | None = None
+        """The arbiter's inputs: the last step's attended joint, the user's signal, the command
+        sent, and the arbitrating strategy's policy (None unless it drove the last step in dpcc)."""
+        self._policy_key: tuple[AssistSelection, float] | None = None
+        self._policy_cache: ArbiterPolicy | None = None
         if learn is not False:
             self._ensure_learner()
 
@@ -120,7 +132,8 @@ class AssistHook:
         tr = f.traces
         x = np.concatenate([f.normalise(angles_rad), f.normalise(angles_rad) if tr is None else tr])
         self.signals = self.learner.step(prev_active, active, angles_rad, x, learning=learning,
-                                         moved=self._moved, toggled=self._toggled)
+                                         moved=self._moved, toggled=self._toggled, attended=self._attended,
+                                         signal=self._signal, sent_rad_s=self._sent, policy=self._policy)
 
     def control(self, angles_rad: np.ndarray, prediction_rad: np.ndarray, one_minus_gamma: np.ndarray,
                 user: UserInput, state: ControllerState, settings: ControlSettings,
@@ -138,7 +151,22 @@ class AssistHook:
         if self.learner is not None:
             self._moved = bool(np.any(v != 0.0))
             self._toggled = info.toggled
+            self._attended, self._signal, self._sent = state.attended, info.signal, v
+            self._policy = self._arbiter_policy(settings) if settings.mode == "dpcc" else None
         return v, state, info
+
+    def _arbiter_policy(self, settings: ControlSettings) -> ArbiterPolicy | None:
+        """The arbitrating strategy's policy for the learner (None for any other strategy)."""
+        make = self.selection.strategy.arbiter_policy
+        if make is None:
+            return None
+        key = self._policy_key
+        if key is None or key[0] is not self.selection or key[1] != settings.rate_hz:
+            fields = dict(make(self.selection.params, settings.rate_hz))
+            arms = {k: int(fields.pop(k)) for k in ("n_arms", "direct_arm", "staircase_arm")}
+            self._policy_key = (self.selection, settings.rate_hz)
+            self._policy_cache = ArbiterPolicy(**arms, **fields)  # type: ignore[arg-type]
+        return self._policy_cache
 
     def sent(self, velocity_rad_s: np.ndarray) -> None:
         """The command the backend actually got this step (after the safety filter).
@@ -148,4 +176,6 @@ class AssistHook:
         command leaves the arm at rest, and the rest predictor must count it as at rest.
         """
         if self.learner is not None:
-            self._moved = bool(np.any(np.asarray(velocity_rad_s) != 0.0))
+            sent = np.asarray(velocity_rad_s, dtype=np.float64)
+            self._moved = bool(np.any(sent != 0.0))
+            self._sent = sent if self.used is None else sent[self.used]

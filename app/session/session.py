@@ -131,7 +131,7 @@ class Session:
         # The assistance strategy (default: the paper's DPCC) and, when it needs them (or
         # learn_assist=True), its learned bank and confidence terms.
         self.assist = AssistHook(self.features, task.lo_rad, alpha=learner.alpha / n_active,
-                                 lam=learner.lambda_, selection=assist, learn=learn_assist)
+                                 lam=learner.lambda_, selection=assist, learn=learn_assist, used=self.used)
         # Which joint a toggle reaches (app/control/switching.py); "fixed" changes nothing.
         self.switching = SwitchHook(switching, task.lo_rad, task.hi_rad, alpha=learner.alpha, lam=learner.lambda_,
                                     rate_hz=control.rate_hz)

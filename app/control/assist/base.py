@@ -110,3 +110,6 @@ class Strategy:
     """Needs the learned bank and confidence terms (the session then learns them)."""
     drives: bool = True
     """False for ``none``: the assisted phase stays TPC."""
+    arbiter_policy: Callable[[Any, float], dict[str, float]] | None = None
+    """For a strategy that lets the learned arbiter (:mod:`app.learning.arbiter`) choose
+    its ingredient: ``(params, rate_hz) -> ArbiterPolicy's fields`` (None: no arbiter)."""

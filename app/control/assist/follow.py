@@ -42,7 +42,7 @@ from app.control.assist.confidence import ConfidenceParams, nearest_horizon, pap
 from app.control.assist.confidence_terms import familiarity_term, spread_term
 from app.control.controller import dpcc_velocity
 
-__all__ = ["FollowParams", "FOLLOW", "HOLD_MIN_CONFIDENCE", "pace_velocity"]
+__all__ = ["FollowParams", "FOLLOW", "HOLD_MIN_CONFIDENCE", "gated_step", "pace_velocity"]
 
 
 @dataclass(frozen=True)
@@ -141,6 +141,11 @@ def pick(eq1: np.ndarray, pace: np.ndarray) -> np.ndarray:
 
 
 def follow_step(inp: AssistInputs, p: FollowParams) -> AssistOutput:
+    return gated_step(inp, p, with_rest=p.rest > 0.0)
+
+
+def gated_step(inp: AssistInputs, p: FollowParams, *, with_rest: bool) -> AssistOutput:
+    """``follow``'s command; ``with_rest`` False: the gated Eq. 1 (and pace term) alone."""
     s = inp.settings
     c = paper_horizon_confidence(inp, p)
     eq1 = dpcc_velocity(inp.prediction_rad, inp.angles_rad, s.rate_hz, s.k)
@@ -152,7 +157,7 @@ def follow_step(inp: AssistInputs, p: FollowParams) -> AssistOutput:
     v = c * (p.gain * cmd)
     strength = np.minimum(c * p.gain, 1.0)
     target = inp.prediction_rad
-    if p.rest > 0.0:
+    if with_rest:
         vr, cr, rest_target = rest_velocity(inp, p)
         share = np.minimum(p.rest * cr, 1.0) * (1.0 - p.rest_gated + p.rest_gated * c)
         # Where the rest term is trusted it decides, but never slows a joint the gated

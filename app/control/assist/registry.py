@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 from collections.abc import Mapping
 
+from app.control.assist.arbitrate import ARBITRATE
 from app.control.assist.base import AssistParams, Strategy, param_table
 from app.control.assist.blend import BLEND
 from app.control.assist.confidence import CONFIDENCE
@@ -28,7 +29,8 @@ from app.control.assist.paper import PAPER
 __all__ = ["ASSISTS", "ALIASES", "AssistSelection", "select_assist", "assist_names", "describe_assists",
            "parse_assignments"]
 
-ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND, FOLLOW)}
+ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND, FOLLOW,
+                                                         ARBITRATE)}
 
 ALIASES: dict[str, tuple[str, dict[str, float]]] = {
     # Eq. 1 at the paper's horizon, gated by the spread of the 120-step return (the long
