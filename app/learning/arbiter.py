@@ -186,6 +186,10 @@ class IngredientArbiter:
             self.arm = NO_ARM if policy is None else self.choose(self._context, policy)
         elif policy is None:
             self.arm = NO_ARM
+        elif self.arm == NO_ARM and self._started:
+            # The arbiter just came into use mid-stretch (e.g. the assisted phase began):
+            # choose for the stretch in progress from where it started.
+            self.arm = self.choose(self._context, policy)
         return self.arm
 
     def _close(self, policy: ArbiterPolicy | None) -> None:

@@ -131,3 +131,70 @@ def test_state_dict_round_trip_and_refusal() -> None:
         IngredientArbiter(2, dwell_steps=5).load_state_dict(bad)
     with pytest.raises(ValueError, match="do not fit"):
         IngredientArbiter(3, dwell_steps=5).load_state_dict(sd)
+
+
+def _session(assist: str, mode: str):
+    from app.arms.config import load_arm_config
+    from app.arms.sim import SimulatedArm
+    from app.control.assist import select_assist
+    from app.control.settings import ControlSettings
+    from app.session.clock import SimClock
+    from app.session.session import Session
+    from app.tasks import load_task
+
+    task = load_task("waypoints")
+    clock = SimClock()
+    arm = load_arm_config("bento_arm")
+    q0 = np.zeros(arm.n_joints)
+    q0[[arm.index(j) for j in task.joints]] = task.start_rad
+    b = SimulatedArm(arm, clock=clock, initial_rad=q0)
+    b.connect()
+    return Session(b, task, clock, control=ControlSettings(mode=mode), assist=select_assist(assist)), clock
+
+
+@pytest.mark.parametrize(("assist", "mode", "learns_costs"),
+                         [("arbitrate", "dpcc", True), ("arbitrate", "tpc", False), ("follow", "dpcc", False)])
+def test_in_a_session_costs_are_learned_only_while_arbitrate_drives(assist: str, mode: str,
+                                                                    learns_costs: bool) -> None:
+    """Three stretches (move, toggle once, move, rest 2.5 s): the toggles per stretch are
+    counted whatever drives; an arm is chosen and its costs learned only under
+    ``arbitrate`` in dpcc mode."""
+    from app.control.controller import UserInput
+
+    s, clock = _session(assist, mode)
+    arb = s.assist.learner.arbiter
+    for _ in range(3):
+        for i in range(40):
+            s.step(UserInput(0.0, toggle=True) if i == 20 else UserInput(0.4 if i < 20 else -0.4))
+            clock.advance(1 / 30)
+        for _ in range(75):
+            s.step(UserInput(0.0))
+            clock.advance(1 / 30)
+    g = arb.global_slot
+    assert arb.stretches[g] == 2.0 and arb.toggle_sum[g] == 2.0  # the first stretch had no start
+    assert (arb.count.sum() > 0) == learns_costs
+    assert (arb.arm >= 0) == learns_costs
+    assert s.assist.signals.arm == arb.arm
+
+
+def test_the_session_checkpoint_resumes_the_arbiter_and_an_older_one_starts_it_fresh() -> None:
+    from app.control.controller import UserInput
+    from app.learning.assist_learner import AssistLearner
+
+    s, clock = _session("arbitrate", "dpcc")
+    for _ in range(2):
+        for i in range(40):
+            s.step(UserInput(0.0, toggle=True) if i == 20 else UserInput(0.4))
+            clock.advance(1 / 30)
+        for _ in range(75):
+            s.step(UserInput(0.0))
+            clock.advance(1 / 30)
+    data = s.assist.state_dict()
+    assert data["assist_arbiter_stretches"].sum() > 0
+    other, _ = _session("arbitrate", "dpcc")
+    other.assist.finish_load(other.assist.prepare_load(data))
+    for k, v in other.assist.learner.arbiter.state_dict().items():
+        assert_allclose(v, s.assist.learner.arbiter.state_dict()[k])
+    older = {k: v for k, v in data.items() if not k.startswith("assist_arbiter_")}
+    learner = other.assist.prepare_load(older)
+    assert isinstance(learner, AssistLearner) and learner.arbiter.stretches.sum() == 0.0
