@@ -5,9 +5,16 @@ the 120-step return) has few wall contacts on the mazes; the rest term (``follow
 toggles and time on waypoint circuits but cuts the mazes' corners. The paper's sec. V
 suggests learning the choice "with the toggles as the reward signal": the learner's
 :class:`~app.learning.arbiter.IngredientArbiter` picks, at every dwell, the ingredient
-for the next stretch of motion, from the cost it has seen follow each one from similar
-places (the toggles of the stretch, plus ``arb_undo_weight`` per undo: the user driving a
-joint back against the machine's last motion of it, plus ``arb_time_weight`` per second):
+for the next stretch of motion:
+
+* from a place whose stretches took at most ``arb_direct_toggles`` toggles on average (what
+  the user did from there, the training phase included: a waypoint leg, not a maze's
+  staircase), the rest term, without a contest (what it was built for);
+* elsewhere (``arb_contest`` 1) the ingredient whose stretches from similar places have
+  cost less: their toggles, plus ``arb_undo_weight`` per undo (the user driving a joint
+  back against the machine's last motion of it), plus ``arb_time_weight`` per second,
+  with a confidence bound (``arb_explore``) so that each is tried; ``arb_contest`` 0: the
+  gate alone there.
 
     arm 0:  V = c gain (P - theta) r k                   (the gate: ``confidence``)
     arm 1:  ``follow`` (the gate plus the rest term and its hold)
@@ -40,7 +47,7 @@ class ArbitrateParams(FollowParams):
     arb_explore: float = param(1.0, 0.0, 20.0, "width of the arbiter's confidence bound, in toggles (0: greedy)")
     arb_prior_stretches: float = param(2.0, 0.0, 100.0,
                                        "pseudo-count of the shrinkage toward an ingredient's mean anywhere")
-    arb_direct_toggles: float = param(3.0, 0.0, 100.0,
+    arb_direct_toggles: float = param(4.0, 0.0, 100.0,
                                       "stretches from a place that took at most this many toggles on average "
                                       "(training included) get the rest term without a contest (0: always contest)")
     arb_contest: float = param(1.0, 0.0, 1.0, "1: the other stretches go to the ingredient with the lower learned "
