@@ -17,6 +17,8 @@ ANGLES = np.array([0.1, 0.2, 0.3])
 PRED = np.array([0.3, 0.1, 0.5])
 H_PAPER = np.full(3, 20.0)
 REST_AT = np.array([0.3, 0.4, 0.3])
+MOVING = UserInput(0.5)
+START = ControllerState()
 
 
 def sig(arm: int, *, sd: float = 0.0, visits: float = 1e9, horizons: tuple[int, ...] = (20, 120)) -> AssistSignals:
@@ -25,7 +27,7 @@ def sig(arm: int, *, sd: float = 0.0, visits: float = 1e9, horizons: tuple[int, 
                          np.zeros(3), 1.0, 1e9, arm)
 
 
-def step(name: str, signals: AssistSignals, user: UserInput = UserInput(0.5), state: ControllerState = ControllerState(),
+def step(name: str, signals: AssistSignals, user: UserInput = MOVING, state: ControllerState = START,
          t_s: float = 10.0, **params: float):
     return assist_step(ANGLES, PRED, H_PAPER, signals, user, state, DPCC, t_s, select_assist(name, params))
 
