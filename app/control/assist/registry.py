@@ -40,6 +40,9 @@ ALIASES: dict[str, tuple[str, dict[str, float]]] = {
     # contacts than `paper` on each and never slower (docs/assistance.md, round 3). The gate alone (`confidence` with
     # sd_horizon_steps=120) has fewer maze contacts but is slower than `paper` on
     # maze_descent and does nothing on waypoint circuits.
+    # Round 4: `arbitrate` (the two chosen per stretch by a learned arbiter) has fewer maze
+    # contacts than `follow` on every maze and is the same on waypoint circuits, but is
+    # slower than `paper` on maze_descent: not the alias (docs/assistance.md, round 4).
     "recommended": ("follow", {}),
 }
 """Alias -> (strategy, parameter overrides on its defaults)."""
