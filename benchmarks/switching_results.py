@@ -1,10 +1,11 @@
 """Adaptive switching on the N-joint tasks (issue 10): the measurement behind docs/tasks.md.
 
 For each task (default ``pick_and_place`` and ``corridor3``) and seed, the paper's protocol
-(30 TPC training circuits, then 50 more) is run four times: ``--switching fixed --assist
+(30 TPC training circuits, then 50 more) is run five times: ``--switching fixed --assist
 none`` (plain TPC with the cyclic order throughout: the baseline), ``fixed`` with
 ``--assist recommended`` (assistance alone), ``--switching adaptive --assist none`` and
-``--switching adaptive --assist recommended``. Printed per task and
+``--switching adaptive --assist recommended`` and ``--switching adaptive --assist settle``
+(the assistance for one-joint legs, :mod:`app.control.assist.settle`). Printed per task and
 configuration: the second phase's toggles, switching time and time per circuit (mean over
 its circuits, then over seeds) and the change against the baseline of the same seed.
 
@@ -35,7 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.experiment.runner import ExperimentConfig, run_experiment, summarize  # noqa: E402
 
-CONFIGS = (("fixed", "none"), ("fixed", "recommended"), ("adaptive", "none"), ("adaptive", "recommended"))
+CONFIGS = (("fixed", "none"), ("fixed", "recommended"), ("adaptive", "none"), ("adaptive", "recommended"),
+           ("adaptive", "settle"))
 
 
 def one(task: str, switching: str, assist: str, seed: int, train: int, assisted: int) -> dict[str, Any]:
@@ -50,9 +52,11 @@ def one(task: str, switching: str, assist: str, seed: int, train: int, assisted:
 
 
 LABELS = {("fixed", "none"): "fixed, `--assist none`", ("fixed", "recommended"): "fixed, `recommended`",
-          ("adaptive", "none"): "adaptive, `--assist none`", ("adaptive", "recommended"): "adaptive, `recommended`"}
+          ("adaptive", "none"): "adaptive, `--assist none`", ("adaptive", "recommended"): "adaptive, `recommended`",
+          ("adaptive", "settle"): "adaptive, `settle`"}
 TARGETS = {("adaptive", "none"): (("toggles", -30.0), ("switch_time_s", -30.0)),
-           ("adaptive", "recommended"): (("toggles", -50.0), ("time_s", -25.0))}
+           ("adaptive", "recommended"): (("toggles", -50.0), ("time_s", -25.0)),
+           ("adaptive", "settle"): (("toggles", -50.0), ("time_s", -25.0))}
 """Issue 10's targets: the change against fixed/none each configuration must reach (per cent)."""
 
 
@@ -120,7 +124,7 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--tasks", default="pick_and_place,corridor3")
     ap.add_argument("--configs", default=",".join(f"{sw}/{a}" for sw, a in CONFIGS),
-                    help="switching/assist pairs to run (default: all four)")
+                    help="switching/assist pairs to run (default: all five)")
     ap.add_argument("--reuse", type=Path, default=None,
                     help="a previous --json: its rows of the configurations not run now join the table "
                          "(e.g. re-run only the adaptive ones after changing the learner)")

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.control.switching import SwitchState, adaptive_offer, check_switching, fixed_offer, next_joint
+from app.control.switching import SwitchState, adaptive_offer, check_switching, continued_order, fixed_offer, next_joint
 from app.learning.usage import DEFAULT_USAGE, UsageConfig, UsagePredictor
 
 __all__ = ["SwitchHook"]
@@ -65,13 +65,14 @@ class SwitchHook:
         """The order the next toggles would reach now, ``attended`` last (for the dashboard).
 
         In a switch in progress (a toggle, no movement since) the next toggle continues the
-        offer made at the switch's first toggle (:func:`~app.control.switching.next_joint`),
-        not a fresh ranking from the joint attended now."""
+        offer made at the switch's first toggle (:func:`~app.control.switching.continued_order`),
+        not a fresh ranking from the joint attended now (its last entry is then the joint
+        the ``n``-th toggle reaches, not necessarily ``attended``)."""
         if self.usage is None:
             return fixed_offer(attended, self.n_joints)
         sw, n = self.switch, self.n_joints
         if sw.offer and not self._moved and len(sw.offer) == n and sw.offer[sw.position] == attended:
-            return tuple(sw.offer[(sw.position + 1 + i) % n] for i in range(n))
+            return continued_order(sw, attended)
         return adaptive_offer(attended, self.usage.predictions)
 
     def set_learner(self, alpha: float, lam: float) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.control.switching import SwitchState, adaptive_offer, check_switching, fixed_offer, next_joint
+from app.control.switching import SwitchState, adaptive_offer, check_switching, continued_order, fixed_offer, next_joint
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 5])
@@ -43,21 +43,39 @@ def test_fixed_next_joint_equals_the_controllers_cyclic_toggle(n: int) -> None:
         att = new
 
 
-def test_a_switch_walks_down_its_offer_and_wraps_to_the_joint_left() -> None:
+def test_a_switch_walks_down_its_offer_then_revisits_before_the_joint_left() -> None:
     p = np.array([0.2, 0.0, 0.9, 0.4])
     state = SwitchState()
     j, state = next_joint(state, 0, True, "adaptive", p, 4)
     assert j == 2
     # no movement since: the same offer continues, whatever the predictions do now
-    j, state = next_joint(state, j, False, "adaptive", np.array([0.0, 1.0, 0.0, 0.0]), 4)
-    assert j == 3
-    j, state = next_joint(state, j, False, "adaptive", p, 4)
-    assert j == 1
-    j, state = next_joint(state, j, False, "adaptive", p, 4)
-    assert j == 0  # back to the joint left: every joint is reachable
+    seen = [j]
+    for _ in range(6):
+        j, state = next_joint(state, j, False, "adaptive", np.array([0.0, 1.0, 0.0, 0.0]), 4)
+        seen.append(j)
+    # every other joint once in the offer's order, then again, the joint left last of all
+    assert seen == [2, 3, 1, 2, 3, 1, 0]
     # after movement a new switch starts from the joint now attended
     j, state = next_joint(state, 0, True, "adaptive", np.array([0.0, 1.0, 0.0, 0.0]), 4)
     assert j == 1
+
+
+def test_a_joint_passed_by_a_double_toggle_comes_back_at_the_next_toggle() -> None:
+    # three joints, left 0, wanted 2: a toggle registered twice passes 2 (reaches 1); the
+    # next toggle must give 2 back (the cyclic order would give the joint left, 0, first)
+    p = np.array([0.0, 0.1, 0.8])
+    j, state = next_joint(SwitchState(), 0, True, "adaptive", p, 3)
+    assert j == 2
+    j, state = next_joint(state, j, False, "adaptive", p, 3)
+    assert j == 1
+    j, state = next_joint(state, j, False, "adaptive", p, 3)
+    assert j == 2
+    assert continued_order(state, j) == (1, 0, 2)  # what the dashboard shows next
+    # fixed keeps the plain cycle
+    j, state = next_joint(SwitchState(), 0, True, "fixed", None, 3)
+    j, state = next_joint(state, j, False, "fixed", None, 3)
+    j, state = next_joint(state, j, False, "fixed", None, 3)
+    assert j == 0
 
 
 def test_bad_switching_names_are_refused_with_the_choices() -> None:

@@ -24,7 +24,9 @@ def test_in_a_switch_in_progress_the_offer_continues_the_first_toggles_order() -
     reached = h.on_toggle(2)  # the switch's first toggle: offer (0, 1, 2)
     assert reached == 0
     shown = h.offer(reached)[:-1]
-    assert shown == (1, 2)  # the next toggle goes to 1, then back to 2, not a fresh ranking from 0
+    # the next toggle goes to 1, then back to 0 (offered again before the joint left, 2),
+    # not a fresh ranking from 0
+    assert shown == (1, 0)
     assert h.on_toggle(reached) == shown[0]
     assert h.on_toggle(shown[0]) == shown[1]
 

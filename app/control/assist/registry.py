@@ -24,11 +24,12 @@ from app.control.assist.follow import FOLLOW
 from app.control.assist.multiscale import MULTISCALE
 from app.control.assist.none import NONE
 from app.control.assist.paper import PAPER
+from app.control.assist.settle import SETTLE
 
 __all__ = ["ASSISTS", "ALIASES", "AssistSelection", "select_assist", "assist_names", "describe_assists",
            "parse_assignments"]
 
-ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND, FOLLOW)}
+ASSISTS: dict[str, Strategy] = {s.name: s for s in (NONE, PAPER, CONFIDENCE, MULTISCALE, BLEND, FOLLOW, SETTLE)}
 
 ALIASES: dict[str, tuple[str, dict[str, float]]] = {
     # Eq. 1 at the paper's horizon, gated by the spread of the 120-step return (the long
