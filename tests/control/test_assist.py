@@ -77,7 +77,8 @@ def test_hold_after_toggle_then_assist(name: str) -> None:
         assert not info.dpcc_engaged and not out.strength.any()
     v, _, info, _ = step(name, UserInput(0.5), state, t_s=2.5)
     assert v[1] == pytest.approx(0.1)
-    if ASSISTS[select_assist(name).strategy_name].drives:
+    # settle: no rest prediction in these signals, so (by its rule) nothing else moves
+    if ASSISTS[select_assist(name).strategy_name].drives and name != "settle":
         assert info.dpcc_engaged and np.abs(v[[0, 2]]).min() > 0.0
     else:
         assert_array_equal(v[[0, 2]], 0.0)

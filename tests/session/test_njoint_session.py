@@ -83,7 +83,9 @@ def test_every_assistance_runs_at_n_joints_within_the_limits(n: int, assist: str
     assert session.fault is None
     assert session.prediction.shape == (n,)
     assert all(r.command_rad_s.shape == (n,) and np.isfinite(r.command_rad_s).all() for r in recs)
-    if assist != "none":
+    # settle moves a joint only toward a trusted prediction of its next rest, which one
+    # circuit does not give (tests/control/test_assist_settle.py tests its rules)
+    if assist not in ("none", "settle"):
         # automation moved unattended joints at some step
         moved = [r for r in recs if r.dpcc_engaged]
         assert moved and any(np.count_nonzero(r.command_rad_s) > 1 for r in moved)
