@@ -183,3 +183,17 @@ def test_a_corridor_needs_one_coordinate_per_joint() -> None:
     raw["joints"] = ["shoulder"]
     with pytest.raises(ValueError, match="two or more joints"):
         task_from_dict(raw)
+
+
+def test_clothespin_uses_all_five_joints_and_a_scripted_circuit_is_one_grasp() -> None:
+    t = load_task("clothespin")
+    assert isinstance(t, WaypointTask)
+    assert t.joints == ("shoulder", "elbow", "wrist_rotation", "wrist_flexion", "hand")
+    # every leg moves one or two joints, the first of its instructed order
+    prev = t.waypoints[t.start]
+    for leg in t.legs:
+        moved = {t.joints[j] for j in np.flatnonzero(t.waypoints[leg.to] != prev)}
+        assert 1 <= len(moved) <= 2 and moved == set(leg.order[:len(moved)]), leg.to
+        prev = t.waypoints[leg.to]
+    run(t, circuit(t) + circuit(t)[round(3.5 / DT):])
+    assert [c.grasps for c in t.circuits] == [1, 1]
