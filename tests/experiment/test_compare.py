@@ -104,7 +104,7 @@ def test_list_assists_prints_one_line_per_strategy() -> None:
     code, stdout, _ = _run(["experiment", "--list-assists"])
     assert code == 0
     heads = [ln.split()[0] for ln in stdout.splitlines() if not ln.startswith(" ")]
-    assert heads == ["none", "paper", "confidence", "multiscale", "blend", "follow", "recommended"]
+    assert heads == ["none", "paper", "confidence", "multiscale", "blend", "follow", "settle", "recommended"]
 
 
 @pytest.mark.parametrize("argv,message", [

@@ -19,7 +19,20 @@ trusted, and never past it:
     V'_j = V_j * 1[ V_j (R_j - theta_j) > 0 ] * 1[ |R_j - theta_j| > deadzone ] * 1[ sd_R < max_sd ],
     |V'_j| <= |R_j - theta_j| * rate_hz     (one step never overshoots R_j)
 
-Without a rest prediction (not learned yet) nothing moves. The paper's rules (move only
+Without a rest prediction (not learned yet) nothing moves. The deadzone is wide (80 mrad)
+because the rest prediction is blurred where the user drives another joint: traced on
+``pick_and_place``, it put the carried hand's next rest 50 to 120 mrad below the grip and
+the open hand's 40 to 60 mrad below open, so a narrow deadzone let the assistance open a
+carried hand. The two-joint legs' other joint (100 to 550 mrad to go) still moves.
+
+Chosen on ``pick_and_place`` (seed 0, adaptive switching, 30 + 10 circuits; toggles /
+time per assisted circuit; ``recommended`` 39.1 / 81.0 s, the TPC phase 13.4 / 62.3 s):
+deadzone 10 mrad and spread 0.05 rad 34.8 / 77.7 s; 40 mrad 27.7 / 77.1 s; 40 mrad and
+0.02 rad 25.7 / 78.6 s; **80 mrad and 0.02 rad 14.8 / 62.3 s** (the defaults); 150 mrad
+14.9 / 70.7 s. Seed 1 with the defaults: 15.1 / 58.9 s against ``--assist none``'s
+12.6 / 61.6 s. The 5-seed results and the held-out task are in ``docs/tasks.md``.
+
+The paper's rules (move only
 while the user moves, hold after a toggle) are applied around it by
 :func:`app.control.assist.step.assist_step`, as for every strategy.
 """
