@@ -182,6 +182,33 @@ def dashboard_page(system: System, browser: object) -> Iterator[object]:
         context.close()
 
 
+_NO_VIEW = """document.addEventListener("DOMContentLoaded", () => {
+    const style = document.createElement("style");
+    style.textContent = 'canvas[data-engine^="three.js"] { visibility: hidden !important; }';
+    document.head.appendChild(style);
+});"""
+
+
+@pytest.fixture
+def panels_page(system: System, browser: object) -> Iterator[object]:
+    """The dashboard in a page of its own whose 3-D view is never shown (its canvas
+    ``visibility: hidden`` from the start; the layout stays as it is), for a test of the
+    panels. Software WebGL draws on the CPU: with the view shown, each Playwright action
+    on a panel (a click, a key) waited for the busy renderer (four typed settings: ~26 s
+    with the view, ~5 s without, measured side by side under load). The view is the
+    subject of the other dashboard tests. (A view hidden after it has drawn and shown
+    again stalled the browser for tens of seconds: it is never shown here.)"""
+    context = browser.new_context(viewport=VIEWPORT)  # type: ignore[attr-defined]
+    context.add_init_script(_NO_VIEW)
+    page = context.new_page()
+    page.goto(system.dashboard_url)
+    page.get_by_text("DPCC gain k", exact=True).wait_for(timeout=20_000)
+    try:
+        yield page
+    finally:
+        context.close()
+
+
 TYPED_CASES = (
     ("k", "DPCC gain k", "0.1"),  # the issue's case: 0.1 landed as 0.105
     ("gamma", "GVF discount γ", "0.9"),
@@ -265,49 +292,6 @@ class TestDashboard:
         assert (sat > 60).mean() > 0.005
 
 
-    def test_typed_settings_land_exactly_as_typed(self, system: System, dashboard_page: object,
-                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-        """Every numeric setting, typed key by key as a person types (100 ms a key): committed
-        by Enter or by a pause, the loop gets exactly the typed number."""
-        page = dashboard_page
-        before = read_settings(system.loop)
-        set_running(system.loop, False)  # software WebGL: a still arm keeps the page's timers honest
-        more = page.get_by_text("More settings", exact=True)  # type: ignore[attr-defined]
-        more.click()
-        try:
-            for i, (key, label, text) in enumerate(TYPED_CASES):
-                inp = field_input(page, label)
-                retype(inp, text, enter=i % 2 == 0)  # every other one by a pause (no Enter)
-                got = lambda: read_settings(system.loop)[key]  # noqa: E731
-                want = float(text)
-                field = system.dashboard.controls.typed[key if key != "lambda" else "lambda_"]
-                assert wait_for(lambda: (got()[0] if isinstance(got(), list) else got()) == want, 10.0), \
-                    (key, got(), field.state, field.text.value, inp.input_value())
-                marker = page.locator(f'[data-setting="{key}"]')  # type: ignore[attr-defined]
-                assert wait_for(lambda: marker.get_attribute("data-state") == "applied", 5.0), \
-                    (key, field.state, field.text.value, marker.get_attribute("data-state"))
-                assert inp.input_value() == text  # the field shows what was typed
-            page.screenshot(path=str(system.shots / "dashboard_settings.png"))  # type: ignore[attr-defined]
-            # Refused: the reason beside the field, the typed text kept, nothing changed.
-            for text, reason in (("1.5", "k must be in (0, 1], got 1.5"), ("0,x", "is not a number")):
-                n_events = len(system.loop.session.events)
-                inp = field_input(page, "DPCC gain k")
-                retype(inp, text, enter=True)
-                marker = page.locator('[data-setting="k"]')  # type: ignore[attr-defined]
-                assert wait_for(lambda: marker.get_attribute("data-state") == "refused", 5.0)
-                assert reason in marker.text_content()
-                assert read_settings(system.loop)["k"] == 0.1
-                assert [e for e in system.loop.session.events[n_events:] if e.kind == "settings"] == []
-                # The dashboard's sync leaves a refused field alone: two of its passes later
-                # (4 Hz, its own thread) the typed text is still there.
-                syncs = count_syncs(system, monkeypatch)
-                assert wait_for(lambda: len(syncs) >= 2, 5.0), "the dashboard's sync stopped"
-                assert inp.input_value() == text
-        finally:
-            more.click()
-            apply_settings(system.loop, {k: v for k, v in before.items()})
-
-
     def test_traces_receive_data(self, system: System, dashboard_page: object) -> None:
         page = dashboard_page
         set_running(system.loop, True)
@@ -326,6 +310,53 @@ class TestDashboard:
         settle(system, page)
         page.screenshot(path=str(system.shots / "dashboard_learning.png"))  # type: ignore[attr-defined]
         page.get_by_role("tab", name="Joint space").click()  # type: ignore[attr-defined]
+
+
+# -- the dashboard's panels (the 3-D view hidden) ------------------------------------------
+
+
+def test_typed_settings_land_exactly_as_typed(system: System, panels_page: object,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every numeric setting, typed key by key as a person types (100 ms a key): committed
+    by Enter or by a pause, the loop gets exactly the typed number. (On
+    :func:`panels_page`: the fields are the subject, not the 3-D view.)"""
+    page = panels_page
+    before = read_settings(system.loop)
+    set_running(system.loop, False)  # software WebGL: a still arm keeps the page's timers honest
+    more = page.get_by_text("More settings", exact=True)  # type: ignore[attr-defined]
+    more.click()
+    try:
+        for i, (key, label, text) in enumerate(TYPED_CASES):
+            inp = field_input(page, label)
+            retype(inp, text, enter=i % 2 == 0)  # every other one by a pause (no Enter)
+            got = lambda: read_settings(system.loop)[key]  # noqa: E731
+            want = float(text)
+            field = system.dashboard.controls.typed[key if key != "lambda" else "lambda_"]
+            assert wait_for(lambda: (got()[0] if isinstance(got(), list) else got()) == want, 10.0), \
+                (key, got(), field.state, field.text.value, inp.input_value())
+            marker = page.locator(f'[data-setting="{key}"]')  # type: ignore[attr-defined]
+            assert wait_for(lambda: marker.get_attribute("data-state") == "applied", 5.0), \
+                (key, field.state, field.text.value, marker.get_attribute("data-state"))
+            assert inp.input_value() == text  # the field shows what was typed
+        page.screenshot(path=str(system.shots / "dashboard_settings.png"))  # type: ignore[attr-defined]
+        # Refused: the reason beside the field, the typed text kept, nothing changed.
+        for text, reason in (("1.5", "k must be in (0, 1], got 1.5"), ("0,x", "is not a number")):
+            n_events = len(system.loop.session.events)
+            inp = field_input(page, "DPCC gain k")
+            retype(inp, text, enter=True)
+            marker = page.locator('[data-setting="k"]')  # type: ignore[attr-defined]
+            assert wait_for(lambda: marker.get_attribute("data-state") == "refused", 5.0)
+            assert reason in marker.text_content()
+            assert read_settings(system.loop)["k"] == 0.1
+            assert [e for e in system.loop.session.events[n_events:] if e.kind == "settings"] == []
+            # The dashboard's sync leaves a refused field alone: two of its passes later
+            # (4 Hz, its own thread) the typed text is still there.
+            syncs = count_syncs(system, monkeypatch)
+            assert wait_for(lambda: len(syncs) >= 2, 5.0), "the dashboard's sync stopped"
+            assert inp.input_value() == text
+    finally:
+        more.click()
+        apply_settings(system.loop, {k: v for k, v in before.items()})
 
 
 # -- the input page ------------------------------------------------------------------------
@@ -514,15 +545,16 @@ class TestEmbeddedDashboard:
 
 
 def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(system: System, browser: object) -> None:
-    """From the dashboard only: name the participant and session, pick a 1 + 1 protocol,
-    start (the simulated user drives), clear an injected fault with the Reset button,
-    wait for the end, write the report and download it. Prints the time from opening
-    the page to the first circuit (real seconds, with the loop's clock at
+    """From the dashboard only: name the participant and session (the arm at rest), pick a
+    1 + 1 protocol, start (the arm runs, the simulated user drives), clear an injected
+    fault with the Reset button, wait for the end, write the report and download it.
+    Prints the time from opening the page to the first circuit (real seconds, with the loop's clock at
     :data:`E2E_CLOCK_RATE` times real time)."""
     loop = system.loop
     if loop.plan is not None:
         stop_session(loop)
     apply_settings(loop, {"input_source": "sim"})
+    set_running(loop, False)  # the arm rests while the clinician sets the session up: Start runs it
     context = browser.new_context(viewport={"width": 1366, "height": 768})  # type: ignore[attr-defined]
     system.clock.set_rate(E2E_CLOCK_RATE)
     try:
@@ -541,9 +573,11 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
         assert wait_for(lambda: system.dashboard.session_panel.participant.value == "P07"
                         and system.dashboard.session_panel.session.value == "e2e-1", 5.0), \
             (system.dashboard.session_panel.participant.value, system.dashboard.session_panel.session.value)
+        assert not loop.snapshot.running
         page.get_by_role("button", name="Start session").click()
         t_start = time.monotonic()
-        assert wait_for(lambda: loop.plan is not None and loop.plan.state == "running", 10.0)
+        assert wait_for(lambda: loop.plan is not None and loop.plan.state == "running" and loop.snapshot.running,
+                        10.0)
         plan = loop.plan
         assert plan is not None and plan.participant == "P07" and plan.session == "e2e-1"
         assert plan.folder is not None and Path(plan.folder).parent.name == "P07"
