@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -11,6 +10,7 @@ from app.arms.config import load_arm_config
 from app.emulators.brachioplexus_emulator import BrachIOplexusEmulator, free_udp_port
 from app.emulators.harness import start_ticks
 from app.tasks import load_task
+from tests.waiting import wait_until
 
 
 def test_get_backend(client: Any) -> None:
@@ -24,10 +24,7 @@ def _fresh_state(backend: Any, timeout_s: float = 2.0) -> None:
     """Wait (real time) for the emulator's next state packet: the emulator, not the loop,
     runs in real time, and each step must read a packet that arrived since the last."""
     n = backend.stats["rx_valid"]
-    end = time.monotonic() + timeout_s
-    while backend.stats["rx_valid"] == n:
-        assert time.monotonic() < end, "the emulator sent no state"
-        time.sleep(0.002)
+    wait_until(lambda: backend.stats["rx_valid"] != n, timeout_s, "the emulator sent no state", every_s=0.002)
 
 
 def test_switch_to_brachioplexus_and_back_keeps_the_learner(client: Any, loop: Any, step: Any) -> None:

@@ -97,15 +97,17 @@ def main() -> int:
         orig_loop_start(self)
 
     live_loop.ControlLoop.start = loop_start  # type: ignore[method-assign]
-    from app.live.dashboard import Dashboard
+    if "--no-dashboard" not in serve_args:
+        # Only then: importing the dashboard (viser, trimesh) costs a serve without one ~1.5 s.
+        from app.live.dashboard import Dashboard
 
-    orig_dash_start = Dashboard.start
+        orig_dash_start = Dashboard.start
 
-    def dash_start(self: Any) -> None:
-        captured["dashboard"] = self
-        orig_dash_start(self)
+        def dash_start(self: Any) -> None:
+            captured["dashboard"] = self
+            orig_dash_start(self)
 
-    Dashboard.start = dash_start  # type: ignore[method-assign]
+        Dashboard.start = dash_start  # type: ignore[method-assign]
 
     import uvicorn
 

@@ -1,7 +1,7 @@
 """SIGKILL ``python -m app serve`` mid-session: the recording loses at most the last ~1 s,
 and ``--resume`` restores the learner from the checkpoint exactly.
 
-1. serve (checkpoint every 1 s) runs ~6 s; the test reads ``/api/state``, freezes the
+1. serve (checkpoint every 1 s) runs ~3 s; the test reads ``/api/state``, freezes the
    process (SIGSTOP: every thread stops where it is) and kills it with SIGKILL. It
    kills at a moment when the checkpoint on disk is no newer than the step the API
    reported and the recording on disk already holds a step after the checkpoint's
@@ -32,7 +32,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -53,7 +52,9 @@ from tests.waiting import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = 30.0
-RUN_S = 6.0
+RUN_S = 3.0
+"""Seconds of steps before the kill: three checkpoints (every 1 s) and recorder fsyncs, so
+"at most ~1 s lost" is measured against a run three times as long."""
 
 
 def _free_port() -> int:
@@ -73,16 +74,16 @@ def _start(args: list[str], log: Path) -> subprocess.Popen[Any]:
 
 
 def _wait_healthy(base: str, proc: subprocess.Popen[Any], log: Path, timeout_s: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    """Until the process (starting up on the real clock) answers its health check."""
+
+    def healthy() -> bool:
         assert proc.poll() is None, f"serve exited with {proc.returncode}:\n{log.read_text()}"
         try:
-            if _get_json(f"{base}/api/health")["status"] == "ok":
-                return
+            return bool(_get_json(f"{base}/api/health")["status"] == "ok")
         except (urllib.error.URLError, ConnectionError, TimeoutError, OSError):
-            pass
-        time.sleep(0.1)
-    raise AssertionError(f"serve did not answer within {timeout_s} s:\n{log.read_text()}")
+            return False
+
+    wait_until(healthy, timeout_s, lambda: f"serve did not answer:\n{log.read_text()}", every_s=0.05)
 
 
 class ReplayArm:
@@ -145,8 +146,10 @@ def _freeze_when_consistent(proc: subprocess.Popen[Any], base: str, ck: Path, re
     ``/api/state`` reported just before and the recording holds a row after the
     checkpoint's step; that state. (The process, not the loop, is waited for: it is a
     real serve on the real clock.)"""
-    deadline = time.monotonic() + timeout_s
-    while True:
+    frozen: list[dict[str, Any]] = []
+
+    def consistent() -> bool:
+        """Read the state, freeze; stay frozen (True) if the files on disk fit it, else go on."""
         state = _get_json(f"{base}/api/state")
         os.kill(proc.pid, signal.SIGSTOP)
         dirs = _session_dirs(rec)
@@ -154,10 +157,13 @@ def _freeze_when_consistent(proc: subprocess.Popen[Any], base: str, ck: Path, re
             n_ck = _checkpoint_step(ck)
             rows = len(read_mcap(dirs[0] / "session.mcap")[0])
             if n_ck <= int(state["step"]) and rows > n_ck:
-                return state
+                frozen.append(state)
+                return True
         os.kill(proc.pid, signal.SIGCONT)
-        assert time.monotonic() < deadline, "no consistent moment to kill serve"
-        time.sleep(0.2)
+        return False
+
+    wait_until(consistent, timeout_s, "no consistent moment to kill serve", every_s=0.2)
+    return frozen[0]
 
 
 @pytest.mark.slow

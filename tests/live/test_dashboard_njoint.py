@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from app.live.dashboard._plots import JointSpaceChart
 from app.live.loop import ControlLoop
 from app.live.loop_config import LoopConfig
 from app.tasks import LAYOUTS_DIR, load_task
+from tests.waiting import poll_until
 
 
 def test_walls_of_a_3d_corridor_lie_half_a_width_from_its_projection() -> None:
@@ -56,9 +56,8 @@ def test_a_live_loop_with_an_n_joint_task_runs_under_the_dashboard(task: str) ->
     dash = Dashboard(loop, port=0)
     dash.start()
     try:
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and not (dash.joint_space is not None and loop.snapshot.step > 30):
-            time.sleep(0.05)
+        # The loop and the dashboard run on their own real-time threads here (the subject).
+        poll_until(lambda: dash.joint_space is not None and loop.snapshot.step > 30, 5.0)
         assert dash.joint_space is not None and dash.joint_space.kind == load_task(task).kind
         assert loop.snapshot.task["name"] == task
         assert loop.thread_alive and loop.thread_error is None

@@ -8,7 +8,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -20,6 +19,7 @@ import pytest
 from app.core.clock import SimClock
 from app.live.loop import ControlLoop, LoopConfig
 from app.live.replay_source import ReplaySource
+from tests.waiting import poll_until, wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -59,13 +59,13 @@ def test_serve_replay_answers_with_the_recorded_angles(session: Path, tmp_path: 
                                  "--viser-port", "0", "--no-dashboard"], cwd=REPO, stdout=out,
                                 stderr=subprocess.STDOUT, text=True)
     try:
-        api = None
-        deadline = time.monotonic() + 60
-        while api is None and time.monotonic() < deadline:
+        def printed_url() -> str | None:  # serve starts up on the real clock and prints its URLs
             assert proc.poll() is None, log.read_text()
             m = re.search(r"API\s+(http://127\.0\.0\.1:\d+)/api", log.read_text())
-            api = m.group(1) if m else None
-            time.sleep(0.1)
+            return m.group(1) if m else None
+
+        wait_until(printed_url, 60.0, lambda: log.read_text(), every_s=0.05)
+        api = printed_url()
         assert api is not None, log.read_text()
         status, state = _request("GET", f"{api}/api/state")
         with (session / "steps.csv").open() as f:
@@ -106,14 +106,12 @@ def test_the_dashboard_draws_a_replay_with_its_live_code(session: Path) -> None:
         assert isinstance(dash.controls, ReplayControls)
         src.play()
         clock.advance(3.0)
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and abs(float(dash.controls.slider.value) - src.position_s) > 1e-6:
-            time.sleep(0.05)  # the dashboard's own update thread (real time), not the replay
+        # The dashboard's own update thread runs in real time (the replay does not).
+        poll_until(lambda: abs(float(dash.controls.slider.value) - src.position_s) <= 1e-6, 10.0)
         assert float(dash.controls.slider.value) == pytest.approx(3.0, abs=1 / 30)
         assert dash.controls.play_button.label == "Pause"
         ticks = dash.ticks
-        while time.monotonic() < deadline and dash.ticks < ticks + 5:
-            time.sleep(0.05)
+        poll_until(lambda: dash.ticks >= ticks + 5, 10.0)
         assert dash.errors == 0 and dash.ticks >= ticks + 5
     finally:
         dash.stop()

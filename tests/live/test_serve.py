@@ -10,13 +10,14 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+from tests.waiting import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -33,15 +34,19 @@ def _get(url: str, timeout_s: float = 2.0) -> tuple[int, bytes]:
 
 
 def _wait_for(url: str, proc: subprocess.Popen[Any], timeout_s: float) -> tuple[int, bytes]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    answer: list[tuple[int, bytes]] = []
+
+    def answered() -> bool:  # the process starts up on the real clock
         if proc.poll() is not None:
             raise AssertionError(f"serve exited early with {proc.returncode}")
         try:
-            return _get(url)
+            answer.append(_get(url))
+            return True
         except (urllib.error.URLError, ConnectionError, TimeoutError):
-            time.sleep(0.1)
-    raise AssertionError(f"{url} did not answer within {timeout_s} s")
+            return False
+
+    wait_until(answered, timeout_s, f"{url} did not answer", every_s=0.05)
+    return answer[0]
 
 
 def _serve(args: list[str], out: Path) -> subprocess.Popen[Any]:

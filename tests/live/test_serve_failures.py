@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
+from tests.waiting import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 DRIVER = Path(__file__).with_name("serve_fault_driver.py")
@@ -57,25 +58,22 @@ class Run:
         return [line.split() for line in self.log.read_text().splitlines() if line.startswith(kind + " ")]
 
     def wait_event(self, kind: str, timeout_s: float = 60.0) -> float:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            found = self.events(kind)
-            if found:
-                return float(found[0][1])
-            if self.proc.poll() is not None:
+        """The time of the driver's first ``kind`` event (the process runs on the real clock)."""
+
+        def logged() -> bool:
+            if self.proc.poll() is not None and not self.events(kind):
                 raise AssertionError(f"serve exited ({self.proc.returncode}) before {kind!r}: {self.stderr()}")
-            time.sleep(0.02)
-        raise AssertionError(f"no {kind!r} within {timeout_s} s: {self.stderr()}")
+            return bool(self.events(kind))
+
+        wait_until(logged, timeout_s, lambda: f"no {kind!r}: {self.stderr()}", every_s=0.02)
+        return float(self.events(kind)[0][1])
 
     def wait_exit(self, since_s: float, timeout_s: float) -> tuple[int, float]:
         """(exit status, seconds from ``since_s`` to the exit), polling with a bounded deadline."""
-        deadline = since_s + timeout_s + 5.0  # observe a late exit too, so the failure message says how late
-        while time.monotonic() < deadline:
-            rc = self.proc.poll()
-            if rc is not None:
-                return rc, time.monotonic() - since_s
-            time.sleep(0.01)
-        raise AssertionError(f"serve still running {timeout_s + 5} s after the event: {self.stderr()}")
+        # Observe a late exit too (5 s more), so the failure message says how late.
+        wait_until(lambda: self.proc.poll() is not None, max(0.0, since_s + timeout_s + 5.0 - time.monotonic()),
+                   lambda: f"serve still running {timeout_s + 5} s after the event: {self.stderr()}", every_s=0.01)
+        return int(self.proc.returncode), time.monotonic() - since_s
 
     def stderr(self) -> str:
         return self.err.read_text() if self.err.exists() else ""

@@ -14,7 +14,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -27,6 +26,7 @@ from app.live.loop import ControlLoop
 from app.live.security import SecurityConfig
 from app.live.settings import read_settings
 from tests.security.conftest import BASE_URL, COOKIE, LOOPBACK_CLIENT, REMOTE_CLIENT, TOKEN
+from tests.waiting import wait_until
 
 BEARER = {"Authorization": f"Bearer {TOKEN}"}
 WS = BASE_URL.replace("http://", "ws://")  # TestClient WebSockets take the Host from the URL
@@ -280,16 +280,14 @@ def test_serve_with_a_token_protects_api_and_dashboard(tmp_path: Path) -> None:
                             cwd=REPO, stdout=log, stderr=subprocess.STDOUT, env=env)
     base = f"http://127.0.0.1:{api}"
     try:
-        deadline = time.monotonic() + 30
-        while True:
+        def healthy() -> bool:  # a real serve process starting up on the real clock
             assert proc.poll() is None, (tmp_path / "serve.log").read_text()
             try:
-                if _http(f"{base}/api/health")[0] == 200:
-                    break
+                return _http(f"{base}/api/health")[0] == 200
             except OSError:
-                pass
-            assert time.monotonic() < deadline, "serve did not start"
-            time.sleep(0.1)
+                return False
+
+        wait_until(healthy, 30.0, "serve did not start", every_s=0.05)
         health = json.loads(_http(f"{base}/api/health")[2])
         patch = json.dumps({"k": 0.3}).encode()
         ctype = {"Content-Type": "application/json"}

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from tests.waiting import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 TOKEN = "proxy-test-token-0123456789abcdef"
@@ -113,15 +114,15 @@ def _free_port() -> int:
 
 
 def _wait_port(port: int, proc: subprocess.Popen[Any], what: str, timeout_s: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    def listening() -> bool:  # a real process (serve or nginx) starting up on the real clock
         assert proc.poll() is None, f"{what} exited with {proc.returncode}"
         try:
             socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-            return
+            return True
         except OSError:
-            time.sleep(0.05)
-    raise AssertionError(f"{what} did not listen on {port} within {timeout_s} s")
+            return False
+
+    wait_until(listening, timeout_s, f"{what} did not listen on {port}", every_s=0.05)
 
 
 class Proxy:

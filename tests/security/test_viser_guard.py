@@ -133,7 +133,9 @@ def test_hardened_server_refuses_share_requests_and_logs(server: viser.ViserServ
             _share_request(ws)
         assert _wait(lambda: guard_stats(server)["share_refusals"] >= 3, 5.0)
         ws.send(msgspec.msgpack.encode({"type": "ShareUrlDisconnect"}))  # harmless, handler gone
-        time.sleep(0.5)  # viser dispatches the handlers on a thread pool: give it time to (not) act
+        # An absence over real time: viser dispatches handlers on its thread pool, so 0.5 s
+        # for a share tunnel that must not open (nothing to wait for when nothing happens).
+        time.sleep(0.5)
     assert tunnels == []
     assert server.request_share_url() is None  # a programmatic call is refused as well
     assert tunnels == []

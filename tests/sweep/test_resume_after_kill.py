@@ -8,10 +8,10 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 from sweep_support import read_rows, run_cli, without_timing
+from tests.waiting import wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 ARGV = ["sweep", "--task", "maze", "--grid", "k=0.05,0.1", "--seeds", "2", "--train-circuits", "1",
@@ -29,11 +29,11 @@ def test_resume_after_a_kill(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "app", *ARGV, "--out", str(out), "--no-figures"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        deadline = time.monotonic() + 240
-        while not stored_cells(out):
+        def stored() -> bool:  # the sweep process and its pool run on the real clock
             assert proc.poll() is None, "the sweep ended before a cell was stored"
-            assert time.monotonic() < deadline, "no cell stored within 240 s"
-            time.sleep(0.05)
+            return bool(stored_cells(out))
+
+        wait_until(stored, 240.0, "no cell stored", every_s=0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its pool, as a crash or an OOM kill would
         proc.wait()
