@@ -10,6 +10,7 @@ from app.learning.assist_learner import AssistLearner
 from app.learning.bank import GVFBank
 from app.learning.features import FeatureVector
 from app.learning.gvf import TrueOnlineTD, gamma_for_horizon
+from tests.sim_session import sim_session
 
 LO, HI = np.array([-0.4, -0.1]), np.array([0.4, 0.5])
 
@@ -97,24 +98,13 @@ def test_assist_learner_refuses_a_mismatched_checkpoint() -> None:
 
 
 def test_session_checkpoint_carries_the_assist_learner(tmp_path) -> None:
-    from app.arms.config import load_arm_config
-    from app.arms.sim import SimulatedArm
     from app.control.assist import select_assist
-    from app.session.checkpoint import load_checkpoint, save_checkpoint
-    from app.session.clock import SimClock
-    from app.session.session import Session
-    from app.tasks import load_task
     from app.control.controller import UserInput
+    from app.session.checkpoint import load_checkpoint, save_checkpoint
+    from app.session.session import Session
 
     def session() -> Session:
-        task = load_task("waypoints")
-        clock = SimClock()
-        arm = load_arm_config("bento_arm")
-        q0 = np.zeros(arm.n_joints)
-        q0[[arm.index(j) for j in task.joints]] = task.start_rad
-        b = SimulatedArm(arm, clock=clock, initial_rad=q0)
-        b.connect()
-        return Session(b, task, clock, assist=select_assist("recommended"))
+        return sim_session("waypoints", assist=select_assist("recommended"))
 
     a = session()
     for i in range(200):

@@ -8,6 +8,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from app.learning.rest import RestPredictor
+from tests.sim_session import sim_session
 
 DWELL = 5
 
@@ -139,22 +140,11 @@ def test_checkpoint_that_does_not_fit_is_refused() -> None:
 def test_the_session_teaches_the_rest_predictor_from_its_own_commands() -> None:
     """Moving, then resting 2 s (the default dwell): the rest predictor ends a stretch
     there, learns it as the place the arm rests and moves its dwell history on."""
-    from app.arms.config import load_arm_config
-    from app.arms.sim import SimulatedArm
     from app.control.assist import select_assist
     from app.control.controller import UserInput
-    from app.session.clock import SimClock
-    from app.session.session import Session
-    from app.tasks import load_task
 
-    task = load_task("waypoints")
-    clock = SimClock()
-    arm = load_arm_config("bento_arm")
-    q0 = np.zeros(arm.n_joints)
-    q0[[arm.index(j) for j in task.joints]] = task.start_rad
-    b = SimulatedArm(arm, clock=clock, initial_rad=q0)
-    b.connect()
-    s = Session(b, task, clock, assist=select_assist("follow"))
+    s = sim_session("waypoints", assist=select_assist("follow"))
+    clock = s.clock
     rest = s.assist.learner.rest
     for i in range(60 + 70):
         s.step(UserInput(0.6 if i < 60 else 0.0))
@@ -184,23 +174,14 @@ def test_a_command_the_safety_filter_stops_is_rest_for_the_rest_predictor() -> N
     """The user pushes a joint that sits at its limit: the request is not zero but the
     safety filter sends zero, the arm does not move, and after the dwell time the rest
     predictor has seen a dwell (it counts what was sent, not what was asked)."""
-    from app.arms.config import load_arm_config
-    from app.arms.sim import SimulatedArm
     from app.control.assist import select_assist
     from app.control.controller import UserInput
-    from app.session.clock import SimClock
-    from app.session.session import Session
     from app.tasks import load_task
 
     task = load_task("waypoints")
-    clock = SimClock()
-    arm = load_arm_config("bento_arm")
-    q0 = np.zeros(arm.n_joints)
-    q0[[arm.index(j) for j in task.joints]] = task.start_rad
-    q0[arm.index(task.joints[0])] = task.hi_rad[0]  # the attended joint at its upper limit
-    b = SimulatedArm(arm, clock=clock, initial_rad=q0)
-    b.connect()
-    s = Session(b, task, clock, assist=select_assist("follow"))
+    # The attended joint at its upper limit.
+    s = sim_session("waypoints", at_rad={task.joints[0]: task.hi_rad[0]}, assist=select_assist("follow"))
+    clock = s.clock
     rest = s.assist.learner.rest
     for _ in range(70):
         rec = s.step(UserInput(0.6))  # pushing further up
