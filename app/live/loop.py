@@ -17,7 +17,8 @@ the thin owner that wires parts with one job each:
 * :mod:`app.live.loop_backend`: the backend's live defaults, its start pose, the swap;
 * :mod:`app.live.loop_thread`: the thread, and the exception that ended it;
 * :mod:`app.live.protocol`: a clinician's session plan and its rules;
-* the recorder (:mod:`app.live.recorder`) and checkpoints (:mod:`app.session.checkpoint`).
+* :mod:`app.live.loop_recording`: each session's recording (folder, start event), written
+  by the recorder (:mod:`app.live.recorder`); checkpoints: :mod:`app.session.checkpoint`.
 
 What stays here is what only the owner can decide: the step itself (input, session
 step, the automatic switch to DPCC after ``auto_dpcc_after`` circuits, a plan's
@@ -47,7 +48,7 @@ from app.control.controller import UserInput
 from app.control.settings import ControlSettings, Mode, paper_k
 from app.core.clock import Clock, RealClock
 from app.inputs.simulated_user import SimulatedUser, UserModelConfig
-from app.learning.settings import LearnerSettings, public_names
+from app.learning.settings import LearnerSettings
 from app.live.commands import CommandQueue
 from app.live.emg_calibration import LoopEmg, open_emg
 from app.live.input_arbiter import (
@@ -58,6 +59,7 @@ from app.live.input_arbiter import (
 )
 from app.live.loop_backend import backend_options, place_sim_arm, swap_backend
 from app.live.loop_config import LoopConfig
+from app.live.loop_recording import open_recording
 from app.live.loop_thread import LoopThread
 from app.live.protocol import SessionPlan
 from app.live.publisher import Snapshot, SnapshotPublisher
@@ -144,21 +146,8 @@ class ControlLoop:
             self.recorder.close()
             self.recorder = None
         if self.config.record_dir is not None:
-            stamp = time.strftime("%Y%m%d-%H%M%S")
-            folder = self._record_folder(stamp, plan)
-            self.recorder = Recorder(folder, task.joints, clock=self.clock)
-            # What a report needs to read the recording alone: the task and the settings at its start.
-            self.recorder.event(SessionEvent("settings", self.clock.now(), self.session.step_index, "start", {
-                "task": task.name, "task_kind": task.kind, "arm": self.arm_config.name,
-                **self.session.control.to_dict(), **public_names(self.session.learner_settings.to_dict()),
-                "assist": self.session.assist.selection.to_dict()}))
-
-    def _record_folder(self, stamp: str, plan: SessionPlan | None) -> Path:
-        """The plan's folder (:meth:`SessionPlan.record_folder`), else ``session-<time>-NN``."""
-        assert self.config.record_dir is not None
-        if plan is not None:
-            return plan.record_folder(Path(self.config.record_dir), stamp)
-        return Path(self.config.record_dir) / f"session-{stamp}-{self._session_count:02d}"
+            self.recorder = open_recording(Path(self.config.record_dir), self.session, self.arm_config.name,
+                                           self.clock, self._session_count, plan)
 
     # -- commands from other threads --------------------------------------------------
     def submit(self, fn: Callable[[], Any]) -> Future[Any]:
