@@ -57,6 +57,7 @@ def _serve(args: list[str], out: Path) -> subprocess.Popen[Any]:
                             stderr=subprocess.STDOUT, text=True)
 
 
+@pytest.mark.slow  # real serve processes: seconds each (the module is sorted early, tests/conftest.py)
 def test_serve_answers_and_stops_cleanly_on_sigint(tmp_path: Path) -> None:
     api, viser = _free_port(), _free_port()
     rec = tmp_path / "rec"
@@ -87,6 +88,7 @@ def test_serve_answers_and_stops_cleanly_on_sigint(tmp_path: Path) -> None:
     assert steps and steps[0].read_text().startswith("step,")  # the recording was closed with data
 
 
+@pytest.mark.slow
 def test_serve_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
     api, viser = _free_port(), _free_port()
     log = tmp_path / "serve.log"

@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from sweep_support import read_rows, run_cli, without_timing
 from tests.waiting import wait_until
 
@@ -24,6 +26,7 @@ def stored_cells(out: Path) -> list[Path]:
     return [p for p in (out / "cells").glob("*.json") if not p.name.startswith(".")]
 
 
+@pytest.mark.slow  # a sweep process killed mid-run: seconds (sorted early, tests/conftest.py)
 def test_resume_after_a_kill(tmp_path: Path) -> None:
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "app", *ARGV, "--out", str(out), "--no-figures"], cwd=ROOT,
