@@ -184,25 +184,27 @@ def dashboard_page(system: System, browser: object) -> Iterator[object]:
 
 _NO_VIEW = """document.addEventListener("DOMContentLoaded", () => {
     const style = document.createElement("style");
-    style.textContent = 'canvas[data-engine^="three.js"] { visibility: hidden !important; }';
+    style.textContent = 'div:has(> div > div > canvas[data-engine^="three.js"]) { display: none !important; }';
     document.head.appendChild(style);
 });"""
 
 
 @pytest.fixture
 def panels_page(system: System, browser: object) -> Iterator[object]:
-    """The dashboard in a page of its own whose 3-D view is never shown (its canvas
-    ``visibility: hidden`` from the start; the layout stays as it is), for a test of the
-    panels. Software WebGL draws on the CPU: with the view shown, each Playwright action
-    on a panel (a click, a key) waited for the busy renderer (four typed settings: ~26 s
-    with the view, ~5 s without, measured side by side under load). The view is the
-    subject of the other dashboard tests. (A view hidden after it has drawn and shown
-    again stalled the browser for tens of seconds: it is never shown here.)"""
+    """The dashboard in a page of its own whose 3-D view is never shown (the view's box
+    ``display: none`` from the start, so viser, seeing its canvas out of view, draws
+    nothing), for a test of the panels. Software WebGL draws on the CPU: with the view
+    shown, each Playwright action on a panel (a click, a key) waited for the busy renderer
+    (four typed settings: ~26 s with the view, ~5 s without, side by side under load). The
+    view is the subject of the other dashboard tests. (Hiding a canvas with ``visibility``
+    instead stalled Chromium's frames for tens of seconds, on other pages too.)"""
     context = browser.new_context(viewport=VIEWPORT)  # type: ignore[attr-defined]
     context.add_init_script(_NO_VIEW)
     page = context.new_page()
     page.goto(system.dashboard_url)
     page.get_by_text("DPCC gain k", exact=True).wait_for(timeout=20_000)
+    assert page.evaluate("""() => [...document.querySelectorAll('canvas[data-engine^="three.js"]')]
+        .every(c => c.offsetParent === null)"""), "the 3-D view is shown"
     try:
         yield page
     finally:
