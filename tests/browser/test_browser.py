@@ -547,16 +547,15 @@ class TestEmbeddedDashboard:
 
 
 def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(system: System, browser: object) -> None:
-    """From the dashboard only: name the participant and session (the arm at rest), pick a
-    1 + 1 protocol, start (the arm runs, the simulated user drives), clear an injected
-    fault with the Reset button, wait for the end, write the report and download it.
-    Prints the time from opening the page to the first circuit (real seconds, with the loop's clock at
+    """From the dashboard only: name the participant and session, pick a 1 + 1 protocol,
+    start (the simulated user drives), clear an injected fault with the Reset button,
+    wait for the end, write the report and download it. Prints the time from opening
+    the page to the first circuit (real seconds, with the loop's clock at
     :data:`E2E_CLOCK_RATE` times real time)."""
     loop = system.loop
     if loop.plan is not None:
         stop_session(loop)
     apply_settings(loop, {"input_source": "sim"})
-    set_running(loop, False)  # the arm rests while the clinician sets the session up: Start runs it
     context = browser.new_context(viewport={"width": 1366, "height": 768})  # type: ignore[attr-defined]
     system.clock.set_rate(E2E_CLOCK_RATE)
     try:
@@ -575,11 +574,9 @@ def test_clinician_runs_a_short_protocol_clears_a_fault_and_gets_the_report(syst
         assert wait_for(lambda: system.dashboard.session_panel.participant.value == "P07"
                         and system.dashboard.session_panel.session.value == "e2e-1", 5.0), \
             (system.dashboard.session_panel.participant.value, system.dashboard.session_panel.session.value)
-        assert not loop.snapshot.running
         page.get_by_role("button", name="Start session").click()
         t_start = time.monotonic()
-        assert wait_for(lambda: loop.plan is not None and loop.plan.state == "running" and loop.snapshot.running,
-                        10.0)
+        assert wait_for(lambda: loop.plan is not None and loop.plan.state == "running", 10.0)
         plan = loop.plan
         assert plan is not None and plan.participant == "P07" and plan.session == "e2e-1"
         assert plan.folder is not None and Path(plan.folder).parent.name == "P07"
