@@ -100,8 +100,13 @@ def _numba_kernels() -> ModuleType | None:
     if _numba_module is False:
         try:
             from app.learning import _totd_numba
+            from app.learning._numba_startup import without_scipy_linalg
 
-            _totd_numba.warm_up()  # once per process: the first step must not stall
+            try:  # once per process: the first step must not stall
+                with without_scipy_linalg():  # (0.15 s less startup; see that module)
+                    _totd_numba.warm_up()
+            except Exception:
+                _totd_numba.warm_up()  # as numba would on its own
         except ImportError:
             _numba_module = None
         except Exception as e:  # numba present but unable to compile here: numpy it is
