@@ -15,6 +15,7 @@ of the trained state.
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass, field, replace
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -177,16 +178,32 @@ def run_circuits(run: Run, until: int, *, progress: Callable[[int], None] | None
 
     Returns False when a circuit took longer than ``max_circuit_s`` (the run stops).
     """
-    cfg, task, clock, session, user = run.cfg, run.task, run.clock, run.session, run.user
-    dt = 1.0 / cfg.rate_hz
+    cfg, task, clock, session = run.cfg, run.task, run.clock, run.session
     done = len(task.circuits)
     last_progress_s = clock.now() if done else 0.0
-    append = run.records.append
     if done >= cfg.train_circuits and session.control.mode != "dpcc":
         session.set_control(session.control.replace(mode="dpcc"))
+    limit_s = cfg.max_circuit_s + (30.0 if done == 0 else 0.0)
+    # No cyclic garbage collection during the loop: a step makes no reference cycles, and
+    # the collector's passes over the growing list of records cost ~5% of a session.
+    # (Switched back on after, as it was; nothing it would free waits meanwhile.)
+    gc_was_on = gc.isenabled()
+    gc.disable()
+    try:
+        return _step_until(run, until, progress, done, last_progress_s, limit_s)
+    finally:
+        if gc_was_on:
+            gc.enable()
+
+
+def _step_until(run: Run, until: int, progress: Callable[[int], None] | None, done: int,
+                last_progress_s: float, limit_s: float) -> bool:
+    """The loop of :func:`run_circuits`."""
+    cfg, task, clock, session, user = run.cfg, run.task, run.clock, run.session, run.user
+    dt = 1.0 / cfg.rate_hz
+    append = run.records.append
     # Bound methods and the stall limit looked up once (the loop runs ~80,000 times a session).
     act, step, now, advance, scoring = user.act, session.step, clock.now, clock.advance, session.scoring
-    limit_s = cfg.max_circuit_s + (30.0 if done == 0 else 0.0)
     while done < until:
         # The person looks at the arm itself, not at its sensor: the angles the task
         # was scored on (the truth on the simulator).

@@ -175,7 +175,7 @@ class FeatureVector:
             return self._last_active
         self._spare = None
         active = buf if k == buf.shape[0] else buf[:k]
-        active.flags.writeable = False
+        active.setflags(write=False)  # (half the cost of flags.writeable = False)
         self._last_active = active
         return active
 
