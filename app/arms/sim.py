@@ -197,7 +197,12 @@ class SimulatedArm(ArmBackend):
     def send(self, velocity_rad_s: np.ndarray) -> np.ndarray:
         if not self.connected or "disconnect" in self.faults:
             raise BackendError("simulated arm: no connection")
-        self._advance()
+        if self._pending or self.watchdog_s is not None:
+            self._advance()
+        else:  # _advance without delayed commands or a watchdog, as in read()
+            now = self.clock.now()
+            if now > self._t:
+                self._integrate_to(now)
         v_in = np.asarray(velocity_rad_s, dtype=np.float64)
         if v_in.shape != (self._n,):
             raise ValueError(f"expected {self._n} velocities, got shape {v_in.shape}")
@@ -214,14 +219,16 @@ class SimulatedArm(ArmBackend):
             v = np.array(out)
         moving = any(out)
         sent = v
-        for name in self.faults:
-            if name.startswith("stuck:"):
-                # The command goes out; the joint just does not move.
-                v = v.copy()
-                v[self.config.index(name[6:])] = 0.0
-                moving = bool(v.any())
+        faults = self.faults
+        if faults:
+            for name in faults:
+                if name.startswith("stuck:"):
+                    # The command goes out; the joint just does not move.
+                    v = v.copy()
+                    v[self.config.index(name[6:])] = 0.0
+                    moving = bool(v.any())
         self._last_send_t = self._t
-        latency = self.latency_s + (_SPIKE_LATENCY_S if "latency" in self.faults else 0.0)
+        latency = self.latency_s + (_SPIKE_LATENCY_S if faults and "latency" in faults else 0.0)
         if latency > 0:
             self._pending.append((self._t + latency, v, moving))
         else:

@@ -72,7 +72,7 @@ class SafetyFilter:
         if all(map(_le, self._lo_f, angles_rad)) and all(map(_le, angles_rad, self._hi_f)):
             # Every joint inside its limits (NaN fails the test; the usual case): the joints
             # at rest keep their command as it is, the others take the full path below.
-            out = list(velocity_rad_s)
+            out = velocity_rad_s  # copied at the first change (the caller's list stays as it was)
             changed = False
             limits = self._limits
             for j, vi in enumerate(velocity_rad_s):
@@ -89,7 +89,9 @@ class SafetyFilter:
                 down = -cap if down < -cap else (0.0 if down > 0.0 else down)
                 o = up if vi > up else (down if vi < down else vi)
                 if o != vi:
-                    changed = True
+                    if not changed:
+                        out = list(velocity_rad_s)
+                        changed = True
                     out[j] = o
             if changed:
                 self.clamped += 1

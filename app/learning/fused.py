@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.learning._totd_layout import DELTA
 from app.learning.features import FeatureVector
 from app.learning.gvf import TrueOnlineTD
 
@@ -77,6 +78,10 @@ class AngleStep:
 
     def __init__(self, features: FeatureVector, td: TrueOnlineTD) -> None:
         self.features, self.td = features, td
+        self.delta_row = td._vec[DELTA] if type(td) is TrueOnlineTD else None
+        """The learner's TD errors, updated in place by every step (a view: copy it to keep
+        a step's; :attr:`TrueOnlineTD.delta` without its row look-up). None for a learner
+        that is not a :class:`TrueOnlineTD`."""
         self._nb = td._nb if type(td) is TrueOnlineTD and features._nb is not None else None
         if self._nb is not None:
             self._fargs = features._nb_args

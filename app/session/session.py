@@ -353,11 +353,13 @@ class Session:
             before = self._track_prev[2] if self._track_prev is not None else self._zeros_all
             # (reading, time it was taken, command sent now, command in force until then, when)
             self._track_prev = (q_all, reading.time_s, sent, before, self.clock.now())
+        row = learn.delta_row
+        td_error = row.copy() if row is not None else self.td.delta
         # self._record(...), inlined: this is every step's return. (tuple.__new__: the
         # NamedTuple without its generated __new__'s Python frame; the same record.)
         self.last = rec = _new_tuple(StepRecord, (
             i, t, control.mode, state.attended, float(user.signal), bool(user.toggle), q, pred,
-            sent[ix], v, info.dpcc_engaged, self.td.delta, len(task.circuits), self.fault))
+            sent[ix], v, info.dpcc_engaged, td_error, len(task.circuits), self.fault))
         return rec
 
     def _tracking_fault(self, q_all: np.ndarray, t_read: float, t: float, i: int) -> bool:

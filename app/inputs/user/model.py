@@ -52,6 +52,8 @@ from app.tasks import Task
 
 __all__ = ["SimulatedUser"]
 
+_F64 = np.dtype(np.float64)
+
 _new_tuple = tuple.__new__
 _REST = UserInput(0.0, False)
 _TOGGLE = UserInput(0.0, True)
@@ -115,7 +117,9 @@ class SimulatedUser:
     def _observe(self, t_s: float, angles: np.ndarray, delay_s: float) -> np.ndarray:
         """What the user sees at ``t_s``: the angles ``delay_s`` old (``angles`` is copied)."""
         obs = self._obs
-        obs.append((t_s, np.array(angles, dtype=np.float64)))
+        # (A float64 array's own copy: what np.array(angles, dtype=float64) makes, for less.)
+        obs.append((t_s, angles.copy() if type(angles) is np.ndarray and angles.dtype is _F64
+                    else np.array(angles, dtype=np.float64)))
         cut = t_s - delay_s + 1e-9
         while len(obs) > 1 and obs[1][0] <= cut:
             obs.popleft()

@@ -177,7 +177,8 @@ class MazePlanner(CorridorOpening):
         self._near = max(2, int(0.12 / f.res))  # the way back inside: within 0.12 rad
         i = np.arange(self._near)
         self._near_i = i
-        self._near_steps = np.array([f.shape[1], -f.shape[1], 1, -1])[:, None] * i
+        self._near_padded: tuple[np.ndarray, np.ndarray, int, int] | None = None
+        """For :meth:`_near_rays`: the distance grid padded with inf, its rays' offsets (built at first use)."""
         self.compiled = _nb is not None
         """Whether the scans run compiled (numba) or as plain Python (same results)."""
         self.leg_key: object = None
@@ -272,13 +273,19 @@ class MazePlanner(CorridorOpening):
     def _near_rays(self, ix: int, iy: int) -> np.ndarray:
         """Distance to the centreline along the four axis rays from cell (ix, iy), their
         first ``_near`` samples (inf beyond the grid): what
-        :meth:`DistanceField.axis_rays` gives there, without its padded copy of the grid."""
-        nx, ny, dist = self._grid[3], self._grid[4], self._grid[5]
-        n = self._near
-        base = ix * ny + iy
-        lengths = np.array([min(n, nx - ix), min(n, ix + 1), min(n, ny - iy), min(n, iy + 1)])
-        valid = self._near_i < lengths[:, None]
-        return np.where(valid, dist.take(np.where(valid, self._near_steps + base, base)), np.inf)
+        :meth:`DistanceField.axis_rays` gives there (one look-up in a padded copy of the distance
+        grid, as there, without the arc lengths)."""
+        padded = self._near_padded
+        if padded is None:  # once: the grid with n cells of inf around it, flat, and the rays' offsets
+            nx, ny, n = self._grid[3], self._grid[4], self._near
+            grid = np.full((nx + 2 * n, ny + 2 * n), np.inf)
+            grid[n:n + nx, n:n + ny] = self._grid[5].reshape(nx, ny)
+            width = ny + 2 * n
+            padded = self._near_padded = (grid.ravel(), np.array([width, -width, 1, -1])[:, None] * self._near_i,
+                                          width, n)
+        flat, steps, width, n = padded
+        # (A sample beyond the grid falls in the padding: inf, as the grid's edge is to the scan.)
+        return flat.take(steps + ((ix + n) * width + iy + n))
 
     def plan_now(self, seen: np.ndarray, attended: int, margin_rad: float) -> Plan:
         v = self.view
