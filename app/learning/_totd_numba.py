@@ -352,25 +352,33 @@ def features_step(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: 
     return k
 
 
-def warm_up() -> None:
+def warm_up(learner: bool = False) -> None:
     """Load (or compile) the kernels for the argument types the session uses, so the
-    first real step does not pay for it (a live loop's first tick would be late)."""
-    m = np.zeros((4, 2))
-    vec = np.zeros((14, 1))
-    vec[1] = 1.0
-    vec[5] = 0.5
+    first real step does not pay for it (a live loop's first tick would be late).
+
+    The first kernel loaded makes numba load its whole CPU target (~0.15 s); each
+    further one, from the on-disk cache, ~6 ms. The session's step needs only
+    :func:`features` and :func:`features_step`; the learner's own kernels
+    (:func:`step`, :func:`predict`, :func:`fold`; ``learner=True``) load at their
+    first call otherwise (a strategy's bank, adaptive switching: a few ms once, within
+    a tick), instead of in every process (~0.05 s, 2-3% of a headless session)."""
     ints = np.array([0, 5, 0], dtype=np.int64)
     marks = np.zeros((2, 4), dtype=np.uint8)
-    out = np.empty(1)
-    # Index arrays come read-only (the feature vector's) or writable (a checkpoint's
-    # previous features, tests): each mix is its own compiled variant.
-    for wa in (True, False):
-        for wb in (True, False):
-            a, b = np.array([0, 1]), np.array([1, 2])
-            a.flags.writeable, b.flags.writeable = wa, wb
-            step(m, vec, ints, marks, a, b, np.zeros(1), 0.1, False, out)
-        predict(m, vec, a, out)
-    fold(m, vec, marks, np.ones(1))
+    if learner:
+        m = np.zeros((4, 2))
+        vec = np.zeros((14, 1))
+        vec[1] = 1.0
+        vec[5] = 0.5
+        out = np.empty(1)
+        # Index arrays come read-only (the feature vector's) or writable (a checkpoint's
+        # previous features, tests): each mix is its own compiled variant.
+        for wa in (True, False):
+            for wb in (True, False):
+                a, b = np.array([0, 1]), np.array([1, 2])
+                a.flags.writeable, b.flags.writeable = wa, wb
+                step(m, vec, ints, marks, a, b, np.zeros(1), 0.1, False, out)
+            predict(m, vec, a, out)
+        fold(m, vec, marks, np.ones(1))
     # features and features_step: the session's 2 joints x 2 GVFs, on a tiny coder.
     fstate = np.array([0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.99, 0.01, 1.0])
     istate = np.array([1, 63, 2, 2, -1, -1, -1, -1, 0, 2, 4, 6], dtype=np.int64)
