@@ -16,6 +16,14 @@ the kernels load, only when ``scipy.linalg`` is not imported yet (when it is, th
 probe costs nothing). :func:`app.learning.gvf._numba_kernels` loads the kernels
 again without it if loading fails for any reason, so the worst case is the time
 saved, never the kernels.
+
+:func:`light_cache_loads` is the other half of that start: numba refreshes its
+whole CPU target (imports and registers the implementations of everything it can
+compile, ~0.07 s of CPU) before it looks in the on-disk cache, though a cached
+kernel needs only numba's runtime (NRT) to load. The kernels of this project load
+with just that; a kernel not in the cache is compiled as before (numba's compiler
+refreshes the target itself), and a load that fails for any reason is done again
+numba's own way.
 """
 
 from __future__ import annotations
@@ -27,8 +35,9 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from importlib.machinery import ModuleSpec
 from types import ModuleType
+from typing import Any
 
-__all__ = ["without_scipy_linalg"]
+__all__ = ["light_cache_loads", "without_scipy_linalg"]
 
 _BLOCKED = "scipy.linalg"
 
@@ -58,3 +67,35 @@ def without_scipy_linalg() -> Iterator[None]:
         yield
     finally:
         sys.meta_path.remove(finder)
+
+
+def light_cache_loads(namespace: dict[str, Any]) -> None:
+    """Make every compiled kernel (numba dispatcher) in ``namespace`` (a kernel
+    module's ``globals()``) load from numba's cache after initialising only the
+    runtime instead of the whole CPU target (see the module's docstring). Kernels
+    without a cache, or a numba without these internals, are left as they are."""
+    try:
+        from numba.core.dispatcher import Dispatcher
+        from numba.core.runtime import rtsys
+    except ImportError:
+        return
+    for obj in list(namespace.values()):
+        cache = getattr(obj, "_cache", None) if isinstance(obj, Dispatcher) else None
+        full = getattr(cache, "load_overload", None)
+        inner = getattr(cache, "_load_overload", None)
+        guard = getattr(cache, "_guard_against_spurious_io_errors", None)
+        if cache is None or full is None or inner is None or guard is None:
+            continue
+
+        def load_overload(sig: Any, target_context: Any, full: Any = full, inner: Any = inner,
+                          guard: Any = guard) -> Any:
+            # numba's Cache.load_overload without target_context.refresh(), of which a
+            # cached kernel needs only the runtime (what refresh() initialises first).
+            try:
+                rtsys.initialize(target_context)
+                with guard():
+                    return inner(sig, target_context)
+            except Exception:
+                return full(sig, target_context)  # numba's own way (refresh, then load)
+
+        cache.load_overload = load_overload

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from app.learning._numba_startup import light_cache_loads
 from app.learning._totd_layout import (
     ACC,
     COL,
@@ -352,12 +353,16 @@ def features_step(q: np.ndarray, fstate: np.ndarray, istate: np.ndarray, table: 
     return k
 
 
+light_cache_loads(globals())  # (load from the cache without numba's whole target)
+
+
 def warm_up(learner: bool = False) -> None:
     """Load (or compile) the kernels for the argument types the session uses, so the
     first real step does not pay for it (a live loop's first tick would be late).
 
-    The first kernel loaded makes numba load its whole CPU target (~0.15 s); each
-    further one, from the on-disk cache, ~6 ms. The session's step needs only
+    The first kernel loaded initialises numba's runtime (~0.08 s, not its whole CPU
+    target: :func:`~app.learning._numba_startup.light_cache_loads`); each further
+    one, from the on-disk cache, a few ms. The session's step needs only
     :func:`features` and :func:`features_step`; the learner's own kernels
     (:func:`step`, :func:`predict`, :func:`fold`; ``learner=True``) load at their
     first call otherwise (a strategy's bank, adaptive switching: a few ms once, within

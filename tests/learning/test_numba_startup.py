@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import sys
 import threading
@@ -45,3 +46,58 @@ def test_loading_the_kernels_leaves_scipy_linalg_unimported() -> None:
 
     assert numba_available()
     assert "scipy.linalg" not in sys.modules
+
+
+class _StubCache:
+    """numba's cache interface as light_cache_loads uses it, recording which path ran."""
+
+    def __init__(self, inner_result: object = None, inner_fails: bool = False) -> None:
+        self.calls: list[str] = []
+        self.inner_result, self.inner_fails = inner_result, inner_fails
+
+    def load_overload(self, sig: object, target_context: object) -> object:
+        self.calls.append("full")
+        return "from numba's own load"
+
+    def _load_overload(self, sig: object, target_context: object) -> object:
+        self.calls.append("inner")
+        if self.inner_fails:
+            raise RuntimeError("symbol not found")
+        return self.inner_result
+
+    def _guard_against_spurious_io_errors(self) -> contextlib.AbstractContextManager[None]:
+        return contextlib.nullcontext()
+
+
+def _stub_kernel(cache: _StubCache) -> object:
+    numba = pytest.importorskip("numba")
+    kernel = numba.njit(lambda x: x + 1)
+    kernel._cache = cache
+    return kernel
+
+
+def test_light_load_skips_numbas_refresh_and_falls_back_to_it_on_any_failure() -> None:
+    from app.learning._numba_startup import light_cache_loads
+
+    ok, failing = _StubCache(inner_result="cached kernel"), _StubCache(inner_fails=True)
+    k_ok, k_failing = _stub_kernel(ok), _stub_kernel(failing)
+    light_cache_loads({"a": k_ok, "b": k_failing, "not_a_kernel": ok})
+    ctx = k_ok.targetctx  # type: ignore[attr-defined]
+    assert ok.load_overload(None, ctx) == "cached kernel"
+    assert ok.calls == ["inner"]  # numba's own load (refresh, then load) not run
+    assert failing.load_overload(None, ctx) == "from numba's own load"
+    assert failing.calls == ["inner", "full"]
+
+
+def test_the_kernels_load_without_numbas_whole_cpu_target() -> None:
+    pytest.importorskip("numba")
+    if "numba.np.arraymath" in sys.modules:
+        pytest.skip("numba's CPU target already loaded in this process")
+    from app.learning import _totd_numba
+    from app.learning.gvf import numba_available
+
+    assert "load_overload" in vars(_totd_numba.features_step._cache)
+    assert numba_available()
+    if any(k.stats.cache_misses for k in (_totd_numba.features, _totd_numba.features_step)):
+        pytest.skip("the kernels were compiled here (a cold cache), not loaded from it")
+    assert "numba.np.arraymath" not in sys.modules  # numba's CPU target not loaded

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from app.learning._numba_startup import light_cache_loads
+
 
 @njit(cache=True, nogil=True, boundscheck=False)
 def ray_choice(dist: np.ndarray, arc: np.ndarray, nx: int, ny: int, ix: int, iy: int, n: int, thr: float,
@@ -66,3 +68,6 @@ def segment_clear(dist: np.ndarray, lo0: float, lo1: float, inv: float, nx: int,
         if dist[int(f0) * ny + int(f1)] > band:
             return False
     return True
+
+
+light_cache_loads(globals())  # (load from the cache without numba's whole target)
