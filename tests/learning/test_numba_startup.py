@@ -3,32 +3,54 @@
 from __future__ import annotations
 
 import contextlib
-import importlib
+import subprocess
 import sys
-import threading
+import textwrap
+from pathlib import Path
 
 import pytest
 
-from app.learning._numba_startup import _Refuse, without_scipy_linalg
+from app.learning._numba_startup import without_scipy_linalg
+
+_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _fresh_python(code: str) -> str:
+    """Run ``code`` in a new interpreter (this process may have imported scipy.linalg or
+    numba's CPU target already: what these tests are about must start from nothing)."""
+    done = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=_ROOT, capture_output=True,
+                          text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
 
 
 def test_refuses_scipy_linalg_to_this_thread_only_and_only_within_the_block() -> None:
-    if "scipy.linalg" in sys.modules:
-        pytest.skip("scipy.linalg already imported in this process")
-    n_finders = len(sys.meta_path)
-    with without_scipy_linalg():
-        with pytest.raises(ModuleNotFoundError):
-            importlib.import_module("scipy.linalg")
-        finder = sys.meta_path[0]
-        assert isinstance(finder, _Refuse)
-        seen: list[object] = []
-        other = threading.Thread(target=lambda: seen.append(finder.find_spec("scipy.linalg", None)))
-        other.start()
-        other.join()
-        assert seen == [None]  # another thread imports as usual
-        assert finder.find_spec("numpy.linalg", None) is None  # nothing else refused
-    assert len(sys.meta_path) == n_finders
-    assert not any(isinstance(f, _Refuse) for f in sys.meta_path)
+    pytest.importorskip("scipy.linalg")  # the refusal is tested against a scipy that is there
+    out = _fresh_python("""
+        import importlib, sys, threading
+        from app.learning._numba_startup import _Refuse, without_scipy_linalg
+        assert "scipy.linalg" not in sys.modules
+        n_finders = len(sys.meta_path)
+        with without_scipy_linalg():
+            try:
+                importlib.import_module("scipy.linalg")
+                raise SystemExit("scipy.linalg imported inside the block")
+            except ModuleNotFoundError:
+                pass
+            finder = sys.meta_path[0]
+            assert isinstance(finder, _Refuse)
+            seen = []
+            other = threading.Thread(target=lambda: seen.append(finder.find_spec("scipy.linalg", None)))
+            other.start()
+            other.join()
+            assert seen == [None]  # another thread imports as usual
+            assert finder.find_spec("numpy.linalg", None) is None  # nothing else refused
+        assert len(sys.meta_path) == n_finders
+        assert not any(isinstance(f, _Refuse) for f in sys.meta_path)
+        importlib.import_module("scipy.linalg")  # after the block: imports as usual
+        print("ok")
+    """)
+    assert out == "ok"
 
 
 def test_a_failure_inside_the_block_still_removes_the_finder() -> None:
@@ -40,12 +62,13 @@ def test_a_failure_inside_the_block_still_removes_the_finder() -> None:
 
 def test_loading_the_kernels_leaves_scipy_linalg_unimported() -> None:
     pytest.importorskip("numba")
-    if "scipy.linalg" in sys.modules:
-        pytest.skip("scipy.linalg already imported in this process")
-    from app.learning.gvf import numba_available
-
-    assert numba_available()
-    assert "scipy.linalg" not in sys.modules
+    out = _fresh_python("""
+        import sys
+        from app.learning.gvf import numba_available
+        assert numba_available()
+        print("scipy.linalg" in sys.modules)
+    """)
+    assert out == "False"
 
 
 class _StubCache:
@@ -91,13 +114,17 @@ def test_light_load_skips_numbas_refresh_and_falls_back_to_it_on_any_failure() -
 
 def test_the_kernels_load_without_numbas_whole_cpu_target() -> None:
     pytest.importorskip("numba")
-    if "numba.np.arraymath" in sys.modules:
-        pytest.skip("numba's CPU target already loaded in this process")
-    from app.learning import _totd_numba
-    from app.learning.gvf import numba_available
-
-    assert "load_overload" in vars(_totd_numba.features_step._cache)
-    assert numba_available()
-    if any(k.stats.cache_misses for k in (_totd_numba.features, _totd_numba.features_step)):
-        pytest.skip("the kernels were compiled here (a cold cache), not loaded from it")
-    assert "numba.np.arraymath" not in sys.modules  # numba's CPU target not loaded
+    probe = """
+        import sys
+        from app.learning import _totd_numba
+        from app.learning.gvf import numba_available
+        assert "load_overload" in vars(_totd_numba.features_step._cache)
+        assert numba_available()
+        misses = sum(sum(k.stats.cache_misses.values()) for k in (_totd_numba.features, _totd_numba.features_step))
+        print(misses, "numba.np.arraymath" in sys.modules)
+    """
+    _fresh_python(probe)  # a cold cache (a fresh clone) is filled here
+    misses, cpu_target = _fresh_python(probe).split()
+    if misses != "0":
+        pytest.skip("numba's cache is not writable here: the kernels compile in every process")
+    assert cpu_target == "False"  # numba's CPU target not loaded
