@@ -78,7 +78,7 @@ def continue_switch(state: SwitchState, attended: int) -> tuple[int, SwitchState
     not the joint left: a user who passes the joint they want (a toggle registered twice)
     gets it back at the next toggle, and the joint left, which the user just turned away
     from, comes only after every other joint was offered twice. Every joint is reached
-    within ``2 (n - 1)`` toggles.
+    within ``2 n - 1`` toggles (the joint left at the last of them).
     """
     offer = state.offer
     visits = state.visits
