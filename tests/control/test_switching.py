@@ -82,3 +82,20 @@ def test_bad_switching_names_are_refused_with_the_choices() -> None:
     assert check_switching("adaptive") == "adaptive"
     with pytest.raises(ValueError, match=r"unknown switching 'cyclic'; choose one of \['adaptive', 'fixed'\]"):
         check_switching("cyclic")
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_an_adaptive_switch_reaches_every_joint_within_2n_minus_1_toggles(n: int, seed: int) -> None:
+    preds = np.random.default_rng(seed).random(n)
+    for left in range(n):
+        for wanted in range(n):
+            state, attended = SwitchState(), left
+            attended, state = next_joint(state, attended, True, "adaptive", preds, n)
+            toggles = 1
+            while attended != wanted:
+                attended, state = next_joint(state, attended, False, "adaptive", preds, n)
+                toggles += 1
+                assert toggles <= 2 * n - 1, (n, left, wanted)
+            if wanted == left:  # the joint left comes after every other joint twice (with 2 joints: once)
+                assert toggles == (2 if n == 2 else 2 * n - 1)
