@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -83,6 +85,16 @@ def test_adaptive_learns_the_pattern_within_a_few_circuits(circuits: int) -> Non
     assert toggles[2:] == [6] * (circuits - 2)
 
 
+def _drive(session: Session, clock: SimClock, steps: int, until: Callable[[], bool] | None = None) -> None:
+    """At most ``steps`` steps of the scripted user driving ``session`` (fewer once ``until()``)."""
+    user = ScriptedUser(session.task)  # type: ignore[arg-type]
+    for _ in range(steps):
+        session.step(user.act(session.angles, session.state.attended))
+        clock.advance(DT)
+        if until is not None and until():
+            return
+
+
 def _adaptive_session() -> tuple[Session, SimClock]:
     task = task_from_dict(LAYOUT)
     clock = SimClock()
@@ -95,10 +107,7 @@ def test_the_usage_predictions_go_into_checkpoints_and_come_back(tmp_path) -> No
     from app.session.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
     a, clock = _adaptive_session()
-    user = ScriptedUser(a.task)  # type: ignore[arg-type]
-    for _ in range(900):
-        a.step(user.act(a.angles, a.state.attended))
-        clock.advance(DT)
+    _drive(a, clock, 900)
     assert a.switching.usage is not None and np.abs(a.switching.usage.td.w).max() > 0
     save_checkpoint(a, tmp_path / "c.npz")
     b, _ = _adaptive_session()
@@ -128,10 +137,7 @@ def test_a_resume_under_fixed_switching_restores_the_adaptive_strategy_that_lear
     from app.session.checkpoint import load_checkpoint, save_checkpoint
 
     a, clock = _adaptive_session()
-    user = ScriptedUser(a.task)  # type: ignore[arg-type]
-    for _ in range(600):
-        a.step(user.act(a.angles, a.state.attended))
-        clock.advance(DT)
+    _drive(a, clock, 600)
     save_checkpoint(a, tmp_path / "c.npz")
     task, clock2 = task_from_dict(LAYOUT), SimClock()
     arm = SimulatedArm(CFG, clock=clock2, initial_rad=np.zeros(CFG.n_joints))
@@ -188,12 +194,7 @@ def test_a_resume_continues_the_usage_cumulant_of_the_last_step(tmp_path) -> Non
     from app.session.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
     a, clock = _adaptive_session()
-    user = ScriptedUser(a.task)  # type: ignore[arg-type]
-    for _ in range(400):
-        a.step(user.act(a.angles, a.state.attended))
-        clock.advance(DT)
-        if a.switching._driven_prev >= 0:
-            break
+    _drive(a, clock, 400, until=lambda: a.switching._driven_prev >= 0)
     assert a.switching._driven_prev >= 0
     save_checkpoint(a, tmp_path / "c.npz")
     b, _ = _adaptive_session()
@@ -215,10 +216,7 @@ def test_a_checkpoint_of_the_earlier_usage_layout_loads_with_fresh_usage_predict
     from app.session.checkpoint import load_checkpoint, save_checkpoint
 
     a, clock = _adaptive_session()
-    user = ScriptedUser(a.task)  # type: ignore[arg-type]
-    for _ in range(300):
-        a.step(user.act(a.angles, a.state.attended))
-        clock.advance(DT)
+    _drive(a, clock, 300)
     save_checkpoint(a, tmp_path / "c.npz")
     with np.load(tmp_path / "c.npz") as z:
         data = {k: z[k] for k in z.files if not k.startswith("switch_")}
