@@ -22,10 +22,19 @@ def test_project_point_matches_vectorised_projection() -> None:
     rng = np.random.default_rng(0)
     pts = rng.uniform(LO, HI, size=(200, 2))
     d, s = LINE.project(pts)
-    for p, di, si in zip(pts, d, s):
+    for p, di, si in zip(pts, d, s, strict=True):
         assert LINE.project_point(float(p[0]), float(p[1])) == pytest.approx((di, si), abs=1e-12)
     assert LINE.project(np.array([[-0.35, 0.10]]))[0][0] == pytest.approx(0.05)
     assert LINE.project(np.array([[0.35, 0.30]]))[1][0] == pytest.approx(LINE.length)
+
+
+def test_distance_point_is_project_points_distance_exactly() -> None:
+    """The maze's per-step wall test uses distance_point, a copy of project_point's loop
+    without the arc length (speed): the same operations, so the same float, bit for bit."""
+    rng = np.random.default_rng(1)
+    pts = np.concatenate([rng.uniform(LO, HI, size=(500, 2)), LINE.a, LINE.a + LINE.d])
+    for x, y in pts.tolist():
+        assert LINE.distance_point(x, y) == LINE.project_point(x, y)[0]
 
 
 def test_lookup_gives_the_nearest_cell_and_inf_outside(field: DistanceField) -> None:
